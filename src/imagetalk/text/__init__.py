@@ -1,0 +1,1 @@
+"""Text stage: Chinese text (str or bytes) to syllables and pauses."""

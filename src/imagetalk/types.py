@@ -1,0 +1,279 @@
+"""Shared domain types: the values that pass between the pipeline's stages.
+
+Every stage takes and returns these frozen dataclasses, so the stages never
+need to import each other. Units are part of the names: ``_s`` is seconds,
+``_px`` is image pixels, ``_norm`` is normalized image coordinates (the
+paper's Figure 2: the image's upper left is (0, 0), its lower right (1, 1)),
+and ``mask`` coordinates are normalized to the Talk Mask's bounding box.
+
+Arrays inside frozen dataclasses are never written to after construction;
+classes holding arrays compare by identity (``eq=False``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = [
+    "Syllable",
+    "Pause",
+    "Item",
+    "Speech",
+    "MouthKey",
+    "TimedSyllable",
+    "Timeline",
+    "FaceLandmarks",
+    "TalkMask",
+    "FittedMask",
+    "ExpressionPool",
+]
+
+
+# --------------------------------------------------------------------------- text
+
+
+@dataclass(frozen=True)
+class Syllable:
+    """One spoken Mandarin syllable.
+
+    Attributes
+    ----------
+    text : str
+        The original character(s), as the user typed them (Traditional stays Traditional).
+    pinyin : str
+        Dictionary reading with a tone digit 1-5 (5 is neutral), ``ü`` written ``v``: ``"lv4"``.
+    spoken : str
+        The reading actually spoken, after tone sandhi. Both the voice and the lips follow it.
+    initial : str
+        Strict pinyin initial (``"zh"``, ``"b"``, ...), ``""`` for a zero initial.
+    final : str
+        Strict pinyin final without tone (``"iang"``, ``"v"``, ``"uei"``, ``"i"`` ...).
+    zhuyin : str
+        Taiwan phonetic symbols, neutral-tone dot before the syllable: ``"˙ㄇㄣ"``.
+    word : str
+        The word the syllable belongs to, for phrasing; ``""`` if unknown.
+    """
+
+    text: str
+    pinyin: str
+    spoken: str
+    initial: str
+    final: str
+    zhuyin: str
+    word: str = ""
+
+
+@dataclass(frozen=True)
+class Pause:
+    """A silence in speech, made by punctuation or a line break.
+
+    Attributes
+    ----------
+    text : str
+        The punctuation that made it (``"，"``, ``"。"``, ``"\\n"`` ...).
+    seconds : float
+        How long the silence should last at speaking rate 1.0.
+    """
+
+    text: str
+    seconds: float
+
+
+Item = Syllable | Pause
+
+
+# --------------------------------------------------------------------------- speech
+
+
+@dataclass(frozen=True, eq=False)
+class Speech:
+    """Audio plus the time span of every item in it.
+
+    Attributes
+    ----------
+    audio : (N,) float32 array
+        Mono samples in [-1, 1].
+    sample_rate : int
+        Samples per second.
+    items : tuple of Item
+        The syllables and pauses that were spoken, in order.
+    spans_s : tuple of (float, float)
+        ``(start_s, end_s)`` of each item in ``items``, non-decreasing.
+    voice : str
+        Name of the voice that spoke.
+    """
+
+    audio: np.ndarray
+    sample_rate: int
+    items: tuple[Item, ...]
+    spans_s: tuple[tuple[float, float], ...]
+    voice: str
+
+    @property
+    def duration_s(self) -> float:
+        """Length of the audio in seconds."""
+        return len(self.audio) / self.sample_rate
+
+
+# --------------------------------------------------------------------------- animation
+
+
+@dataclass(frozen=True)
+class MouthKey:
+    """A mouth key frame: at ``time_s`` the mouth has fully reached ``shape``.
+
+    Attributes
+    ----------
+    time_s : float
+        When the shape is reached.
+    shape : str
+        Name of a basic mouth shape in the expression pool (``"rest"``, ``"open"`` ...).
+    """
+
+    time_s: float
+    shape: str
+
+
+@dataclass(frozen=True)
+class TimedSyllable:
+    """A syllable placed in time, with the mouth shapes it is made of.
+
+    Attributes
+    ----------
+    text, spoken : str
+        As in :class:`Syllable`.
+    start_s, end_s : float
+        The syllable's span in the audio (the paper's a..d).
+    shapes : tuple of str
+        The key frames F1..Fn of its viseme.
+    """
+
+    text: str
+    spoken: str
+    start_s: float
+    end_s: float
+    shapes: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Timeline:
+    """Mouth key frames over time, from which every frame is interpolated.
+
+    Attributes
+    ----------
+    duration_s : float
+        Length of the whole utterance.
+    keys : tuple of MouthKey
+        Sorted by ``time_s``; linear interpolation between neighbours (paper §2.2).
+    syllables : tuple of TimedSyllable
+        What was said when, for export and inspection.
+    """
+
+    duration_s: float
+    keys: tuple[MouthKey, ...]
+    syllables: tuple[TimedSyllable, ...] = ()
+
+
+# --------------------------------------------------------------------------- face
+
+
+@dataclass(frozen=True, eq=False)
+class FaceLandmarks:
+    """Face landmarks found in an image (mediapipe's 468-point topology).
+
+    Attributes
+    ----------
+    points_px : (468, 2) float array
+        x, y of each landmark in image pixels.
+    score : float
+        Face presence in [0, 1].
+    box_px : (float, float, float, float)
+        The detector's face box ``(x, y, w, h)`` in image pixels.
+    """
+
+    points_px: np.ndarray
+    score: float
+    box_px: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True, eq=False)
+class TalkMask:
+    """The generic Talk Mask: a triangle mesh over a face, in mask coordinates.
+
+    Attributes
+    ----------
+    vertices : (V, 2) float array
+        Vertex positions in mask coordinates; the face part spans [0, 1] x [0, 1].
+    triangles : (T, 3) int array
+        Vertex indices, counter-clockwise in image coordinates (y down), fixed forever.
+    landmark_ids : (V,) int array
+        The mediapipe landmark each vertex follows when fitted, or -1 for a vertex
+        placed from the others (forehead, guard ring, border).
+    roles : (V,) str array
+        ``"face"`` for a control vertex, ``"guard"`` for the fixed ring around the
+        head, ``"border"`` for vertices on the image frame.
+    groups : mapping of str to tuple of int
+        Named vertex groups: ``"outer_lip_upper"``, ``"inner_lip_lower"``, ``"jaw"`` ...
+    """
+
+    vertices: np.ndarray
+    triangles: np.ndarray
+    landmark_ids: np.ndarray
+    roles: np.ndarray
+    groups: Mapping[str, tuple[int, ...]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, eq=False)
+class FittedMask:
+    """The Talk Mask fitted to one image.
+
+    Attributes
+    ----------
+    vertices_px : (V, 2) float array
+        The neutral face: each mask vertex in image pixels.
+    triangles : (T, 3) int array
+        Same topology as the generic mask.
+    image_size_px : (int, int)
+        ``(width, height)`` of the image it was fitted to.
+    base_norm : (float, float)
+        Upper left of the mask's face box in normalized image coordinates (paper Figure 2).
+    size_norm : (float, float)
+        Width and height of the mask's face box in normalized image coordinates.
+    angle_rad : float
+        Roll of the face: the mask's x axis is rotated by this angle in the image.
+    source : str
+        How it was fitted: ``"landmarks"``, ``"box"``, ``"file"`` ...
+    """
+
+    vertices_px: np.ndarray
+    triangles: np.ndarray
+    image_size_px: tuple[int, int]
+    base_norm: tuple[float, float]
+    size_norm: tuple[float, float]
+    angle_rad: float = 0.0
+    source: str = "landmarks"
+
+
+@dataclass(frozen=True, eq=False)
+class ExpressionPool:
+    """Key-frame expressions stored as per-vertex offsets in mask coordinates (paper §2.1).
+
+    ``FacialExpression = GenericTalkMask + ExpressionMask``: each entry is the
+    vector difference of every control vertex from the neutral mask, normalized
+    by the mask's size.
+
+    Attributes
+    ----------
+    offsets : mapping of str to (V, 2) float array
+        Expression name to its offsets; ``"rest"`` is all zeros.
+    """
+
+    offsets: Mapping[str, np.ndarray]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The expression names, in pool order."""
+        return tuple(self.offsets)
