@@ -123,7 +123,10 @@ class Speech:
 
 @dataclass(frozen=True)
 class MouthKey:
-    """A mouth key frame: at ``time_s`` the mouth has fully reached ``shape``.
+    """A mouth key frame: at ``time_s`` the mouth is ``weight`` of the way to ``shape``.
+
+    The neutral face is the zero offset, so ``weight < 1`` is the paper's
+    semi-neutral transition ``rA * Fn + rB * F_neutral`` with ``rA = weight``.
 
     Attributes
     ----------
@@ -131,10 +134,13 @@ class MouthKey:
         When the shape is reached.
     shape : str
         Name of a basic mouth shape in the expression pool (``"rest"``, ``"open"`` ...).
+    weight : float
+        How far from neutral toward ``shape``, in [0, 1].
     """
 
     time_s: float
     shape: str
+    weight: float = 1.0
 
 
 @dataclass(frozen=True)

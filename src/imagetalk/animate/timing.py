@@ -1,0 +1,123 @@
+"""Syllables placed in time become mouth key frames (paper §4.1-§4.2).
+
+The paper normalizes a syllable's span a..d to 1.0. The mouth reaches F1 at
+b = 0.2, morphs through F2..Fn-1 evenly, and finishes Fn at c = 0.6. The
+starting parameter (a to b) is the time "from the end of the last word to the
+actual sound", so b is the sound's onset: we place a..d so that b falls on
+the onset the voice reports. The mouth is therefore shaped before the sound
+(rule 1), and lip closures of b p m f are complete when the burst begins.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from imagetalk.types import MouthKey, Pause, Syllable, TimedSyllable, Timeline
+
+__all__ = ["TimingRules", "COARTICULATION_METHODS", "build_timeline"]
+
+#: (a) ``neutral``: contract toward a semi-neutral face after c;
+#: (b) ``continuous``: morph straight from Fn into the next syllable's F1.
+COARTICULATION_METHODS = ("continuous", "neutral")
+
+
+@dataclass(frozen=True)
+class TimingRules:
+    """The paper's timing parameters.
+
+    Attributes
+    ----------
+    start : float
+        b: when F1 is reached, as a fraction of the syllable (paper: 0.2).
+    end : float
+        c: when Fn is finished, as a fraction of the syllable (paper: 0.6).
+    coarticulation : str
+        One of :data:`COARTICULATION_METHODS`.
+    rest_pause_s : float
+        Pauses at least this long close the mouth to rest.
+    """
+
+    start: float = 0.2
+    end: float = 0.6
+    coarticulation: str = "continuous"
+    rest_pause_s: float = 0.15
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.start < self.end <= 1.0:
+            raise ValueError(f"timing needs 0 <= b < c <= 1, got b={self.start}, c={self.end}")
+        if self.coarticulation not in COARTICULATION_METHODS:
+            raise ValueError(f"unknown coarticulation {self.coarticulation!r}; use one of "
+                             f"{', '.join(COARTICULATION_METHODS)}")
+
+
+def _syllable_keys(shapes: Sequence[str], onset_s: float, length_s: float,
+                   rules: TimingRules) -> list[MouthKey]:
+    """F1 at b, Fn at c, the shapes between evenly divided (paper §4.1)."""
+    a = onset_s - rules.start * length_s
+    b = onset_s
+    c = a + rules.end * length_s
+    if len(shapes) == 1:
+        return [MouthKey(b, shapes[0]), MouthKey(c, shapes[0])]
+    step = (c - b) / (len(shapes) - 1)
+    return [MouthKey(b + i * step, shape) for i, shape in enumerate(shapes)]
+
+
+def build_timeline(items: Sequence[Syllable | Pause], spans_s: Sequence[tuple[float, float]],
+                   shapes: Sequence[tuple[str, ...]], duration_s: float,
+                   rules: TimingRules = TimingRules()) -> Timeline:
+    """Place every syllable's key frames in time.
+
+    Parameters
+    ----------
+    items : sequence of Syllable or Pause
+        What was spoken, in order.
+    spans_s : sequence of (float, float)
+        Each item's ``(start_s, end_s)`` in the audio; a syllable's start is its
+        sound's onset.
+    shapes : sequence of tuple of str
+        Each item's viseme (key frames F1..Fn); ignored for pauses.
+    duration_s : float
+        Length of the audio.
+    rules : TimingRules
+        b, c and the coarticulation method.
+
+    Returns
+    -------
+    Timeline
+        Keys sorted by time, starting and ending at rest.
+    """
+    keys: list[MouthKey] = [MouthKey(0.0, "rest")]
+    timed: list[TimedSyllable] = []
+    previous_end: tuple[float, float, str] | None = None  # (time of c, syllable length, Fn)
+    for item, (start, end), item_shapes in zip(items, spans_s, shapes, strict=True):
+        if isinstance(item, Pause):
+            if end - start >= rules.rest_pause_s and previous_end is not None:
+                # Rule 3: the shape may be held a little after the sound, then the mouth closes.
+                c_time, length, _ = previous_end
+                close_at = min(max(c_time, start) + 0.4 * length, max(start, end - 0.05))
+                keys.append(MouthKey(max(close_at, keys[-1].time_s), "rest"))
+                previous_end = None
+            continue
+        length = max(end - start, 1e-3)
+        syllable_keys = _syllable_keys(item_shapes, start, length, rules)
+        a_time = start - rules.start * length
+        if previous_end is None:
+            # Open from rest: the mouth starts moving at a, before the sound.
+            keys.append(MouthKey(max(a_time, keys[-1].time_s), "rest"))
+        elif rules.coarticulation == "neutral":
+            # Method (a): after c, contract toward neutral with rB = (t - c) / T_contraction,
+            # T_contraction being the syllable's own length; F1 then morphs from there.
+            c_time, prev_length, fn = previous_end
+            if a_time > c_time:
+                r_b = min((a_time - c_time) / prev_length, 1.0)
+                keys.append(MouthKey(a_time, fn, 1.0 - r_b))
+        # Method (b) needs no extra key: Fn interpolates straight into the next F1.
+        floor = keys[-1].time_s
+        keys.extend(MouthKey(max(k.time_s, floor), k.shape, k.weight) for k in syllable_keys)
+        previous_end = (syllable_keys[-1].time_s, length, item_shapes[-1])
+        timed.append(TimedSyllable(item.text, item.spoken, start, end, tuple(item_shapes)))
+    if previous_end is not None:
+        c_time, length, _ = previous_end
+        keys.append(MouthKey(max(min(c_time + 0.4 * length, duration_s), keys[-1].time_s), "rest"))
+    return Timeline(duration_s=duration_s, keys=tuple(keys), syllables=tuple(timed))

@@ -1,0 +1,273 @@
+"""The ``imagetalk`` command: argument parsing, the pipeline, exit codes.
+
+Every user mistake becomes one line on standard error, ``imagetalk: ...``,
+naming the problem and the fix, with the error's exit code and no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from collections.abc import Sequence
+from importlib import resources
+from pathlib import Path
+
+from imagetalk.errors import ImageTalkError, SettingsError, TextInputError
+
+_EPILOG = """\
+examples:
+  imagetalk demo                                  a bundled face says hello, written to demo.mp4
+  imagetalk say face.jpg "你好，我是孫中山。" -o hello.mp4
+  imagetalk say clip.mp4 --text-file speech.txt -o out.mp4 --timeline out.json
+  imagetalk fit face.jpg -o face.mask.json --preview check.png
+  imagetalk say drawing.png "大家好" --box 120,80,200,240 -o out.mp4
+  imagetalk pinyin "銀行長江" --json
+
+exit codes: 0 ok, 1 other error, 2 bad option, 3 bad image, 4 no face, 5 bad text,
+            6 bad mask file, 7 voice problem, 8 cannot write output
+"""
+
+DEMO_TEXT = "你好，我是圖像說話。給我一張臉，我就能說中文。"
+
+
+def _box(text: str) -> tuple[float, float, float, float]:
+    try:
+        x, y, w, h = (float(part) for part in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--box wants X,Y,W,H in pixels, got {text!r}") from None
+    if w <= 0 or h <= 0:
+        raise argparse.ArgumentTypeError(f"--box width and height must be positive, got {text!r}")
+    return x, y, w, h
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="imagetalk",
+        description="Make one still face image talk Mandarin Chinese, with lip-sync, blinking and head motion "
+                    "(after Perng, Wu and Ouhyoung, 'Image Talk', 1998).",
+        epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    def face_options(command: argparse.ArgumentParser) -> None:
+        command.add_argument("--mask", metavar="MASK.json", help="use a mask saved by 'imagetalk fit' instead "
+                             "of finding the face")
+        command.add_argument("--box", type=_box, metavar="X,Y,W,H", help="place the generic mask in this box "
+                             "(pixels) instead of finding the face: for drawings landmarks miss")
+        command.add_argument("--face", type=int, default=0, metavar="N", help="which face, largest first "
+                             "(default 0)")
+        command.add_argument("--frame-time", type=float, metavar="SECONDS", help="for a video: the frame to "
+                             "use (default: the first with a face)")
+
+    def speech_options(command: argparse.ArgumentParser) -> None:
+        command.add_argument("-o", "--output", default=None, metavar="OUT.mp4", help="the video to write")
+        command.add_argument("--fps", type=int, default=30, help="frames per second (default 30)")
+        command.add_argument("--size", type=int, metavar="PX", help="long side of the video in pixels "
+                             "(default: the image's own, at most 1920)")
+        command.add_argument("--seed", type=int, default=0, help="makes blinking and motion reproducible")
+        command.add_argument("--voice", default="espeak", help="voice to speak with (default espeak)")
+        command.add_argument("--rate", type=float, default=1.0, help="speaking rate, 0.5 to 2 (default 1)")
+        command.add_argument("--coarticulation", choices=("continuous", "neutral"), default="continuous",
+                             help="between syllables, morph straight on (continuous, default) or contract "
+                             "toward a neutral mouth (neutral), paper §4.2")
+        command.add_argument("--no-blink", action="store_true", help="keep the eyes open")
+        command.add_argument("--head", type=float, default=1.0, metavar="0..2", help="head motion strength "
+                             "(default 1, 0 keeps the head still)")
+        command.add_argument("--jitter", type=float, default=1.0, metavar="PX", help="perturbation of the mask "
+                             "in pixels (default 1, paper: 1-3)")
+        command.add_argument("--timeline", metavar="OUT.json", help="also write the syllable timeline as JSON")
+        command.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    say = commands.add_parser("say", help="make a face speak text, written as MP4",
+                              description="Make the face in IMAGE (a photo, drawing, painting or video clip) "
+                              "speak Chinese TEXT, and write an MP4 with sound.",
+                              epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    say.add_argument("image", metavar="IMAGE", help="a face picture, or a video clip to take a frame from")
+    say.add_argument("text", metavar="TEXT", nargs="?", help="Chinese text, Traditional or Simplified")
+    say.add_argument("--text-file", metavar="FILE", help="read the text from FILE (UTF-8 or Big-5), - for "
+                     "standard input")
+    say.add_argument("--encoding", help="force the text file's encoding: utf-8, cp950 or big5hkscs")
+    face_options(say)
+    speech_options(say)
+
+    demo = commands.add_parser("demo", help="a bundled face says a sentence, written to demo.mp4",
+                               description="Run 'say' on the bundled public-domain face.")
+    demo.add_argument("text", nargs="?", default=DEMO_TEXT, help="what the demo face says")
+    speech_options(demo)
+
+    pinyin = commands.add_parser("pinyin", help="show the syllables text is read as",
+                                 description="Show how TEXT is read: pinyin, tone after sandhi, initial, final "
+                                 "and Zhuyin of every syllable, and pauses.")
+    pinyin.add_argument("text", metavar="TEXT", nargs="?", help="Chinese text")
+    pinyin.add_argument("--text-file", metavar="FILE", help="read the text from FILE, - for standard input")
+    pinyin.add_argument("--encoding", help="force the text file's encoding")
+    pinyin.add_argument("--json", action="store_true", help="print a JSON list")
+
+    fit = commands.add_parser("fit", help="fit the Talk Mask to a face and save it",
+                              description="Fit the Talk Mask to the face in IMAGE and save it as JSON, for "
+                              "'say --mask'. --preview draws the mesh over the image.")
+    fit.add_argument("image", metavar="IMAGE")
+    fit.add_argument("-o", "--output", required=True, metavar="MASK.json")
+    fit.add_argument("--preview", metavar="PNG", help="also draw the fitted mesh over the image")
+    face_options(fit)
+    return parser
+
+
+def _read_text(args: argparse.Namespace) -> str:
+    from imagetalk.text.decode import decode_text
+
+    if args.text_file is not None:
+        if args.text is not None:
+            raise SettingsError("give the text either as TEXT or with --text-file, not both")
+        try:
+            data = sys.stdin.buffer.read() if args.text_file == "-" else Path(args.text_file).read_bytes()
+        except OSError as error:
+            raise TextInputError(f"cannot read text file {args.text_file!r} ({error.strerror}); check the "
+                                 "path") from None
+        return decode_text(data, args.encoding)
+    if args.text is None:
+        raise TextInputError("no text given; type it after the image, or use --text-file FILE")
+    return args.text
+
+
+def _settings(args: argparse.Namespace):
+    from imagetalk.animate.life import LifeSettings
+    from imagetalk.animate.timing import TimingRules
+    from imagetalk.pipeline import Settings
+
+    if not 0.5 <= args.rate <= 2.0:
+        raise SettingsError(f"--rate {args.rate} is out of range; use 0.5 to 2")
+    if not 0 <= args.head <= 2:
+        raise SettingsError(f"--head {args.head} is out of range; use 0 to 2")
+    if not 0 <= args.jitter <= 5:
+        raise SettingsError(f"--jitter {args.jitter} is out of range; use 0 to 5 pixels")
+    return Settings(fps=args.fps, size=args.size, voice=args.voice, rate=args.rate,
+                    timing=TimingRules(coarticulation=args.coarticulation),
+                    life=LifeSettings(blink=not args.no_blink, head=args.head, jitter_px=args.jitter))
+
+
+def _check_output(path: str, *inputs: str | None) -> None:
+    target = Path(path)
+    for source in inputs:
+        if source and Path(source).exists() and target.exists() and os.path.samefile(source, target):
+            raise SettingsError(f"the output {path!r} is the input file; choose another output path")
+    if target.is_dir():
+        raise SettingsError(f"the output {path!r} is a folder; give a file name such as {path}/out.mp4")
+    if not target.parent.is_dir():
+        raise SettingsError(f"cannot write {path!r}: the folder {str(target.parent)!r} does not exist; create "
+                            "it or choose another path")
+
+
+def _write_timeline(path: str, video) -> None:
+    from imagetalk.pipeline import timeline_json
+
+    _atomic_write_text(path, json.dumps(timeline_json(video.timeline), ensure_ascii=False, indent=1))
+
+
+def _atomic_write_text(path: str, text: str) -> None:
+    import tempfile
+
+    target = Path(path)
+    handle, temp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8") as out:
+            out.write(text + "\n")
+        os.replace(temp, target)
+    except BaseException:
+        Path(temp).unlink(missing_ok=True)
+        raise
+
+
+def _run_say(args: argparse.Namespace, image_path: str, text: str, face_args: argparse.Namespace | None
+             ) -> int:
+    from imagetalk import pipeline
+
+    output = args.output or "out.mp4"
+    _check_output(output, image_path, getattr(args, "mask", None))
+    if args.timeline:
+        _check_output(args.timeline, image_path)
+    settings = _settings(args)
+    started = time.perf_counter()
+    if face_args is not None:
+        pixels, name = pipeline.read_face(image_path, face_args.frame_time)
+        face = pipeline.fit_face(pixels, name, face_args.mask, face_args.box, face_args.face)
+    else:
+        face = pipeline.fit_face(pipeline.read_face(image_path)[0], image_path)
+    video = pipeline.say(face, text, settings, seed=args.seed)
+    video.save(output, progress=not args.quiet and sys.stderr.isatty())
+    if args.timeline:
+        _write_timeline(args.timeline, video)
+    elapsed = time.perf_counter() - started
+    syllables = len(video.timeline.syllables)
+    print(f"wrote {output}: {syllables} syllables, {video.speech.duration_s:.1f} s of speech, "
+          f"{video.n_frames} frames, in {elapsed:.1f} s", file=sys.stderr)
+    return 0
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    if args.command == "say":
+        return _run_say(args, args.image, _read_text(args), args)
+    if args.command == "demo":
+        face = resources.files("imagetalk").joinpath("data", "faces", "demo_face.png")
+        with resources.as_file(face) as face_path:
+            args.output = args.output or "demo.mp4"
+            return _run_say(args, str(face_path), args.text, None)
+    if args.command == "pinyin":
+        from imagetalk.pipeline import items_json
+
+        items = items_json(_read_text(args))
+        if args.json:
+            print(json.dumps(items, ensure_ascii=False, indent=1))
+        else:
+            for item in items:
+                if "pause" in item:
+                    print(f"  (pause {item['pause']:.2f} s {item['text']!r})")
+                else:
+                    print(f"{item['text']}  {item['spoken']:<7} {item['initial'] or '-':<3} {item['final']:<5} "
+                          f"{item['zhuyin']}")
+        return 0
+    if args.command == "fit":
+        from imagetalk import pipeline
+
+        _check_output(args.output, args.image)
+        pixels, name = pipeline.read_face(args.image, args.frame_time)
+        face = pipeline.fit_face(pixels, name, args.mask, args.box, args.face)
+        pipeline.save_mask(face, args.output)
+        if args.preview:
+            _check_output(args.preview, args.image)
+            pipeline.save_preview(face, args.preview)
+        print(f"wrote {args.output} (fitted from {face.mask.source})", file=sys.stderr)
+        return 0
+    parser.error(f"unknown command {args.command!r}")
+    return 2
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; return the exit code.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments without the program name; ``sys.argv[1:]`` by default.
+    """
+    # The LiteRT runtime announces its CPU delegate on stderr; users need not see it.
+    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
+    try:
+        return _main(argv)
+    except ImageTalkError as error:
+        print(f"imagetalk: {error}", file=sys.stderr)
+        return error.exit_code
+    except KeyboardInterrupt:
+        print("imagetalk: interrupted; no output was written", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

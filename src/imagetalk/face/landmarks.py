@@ -1,0 +1,529 @@
+"""Face landmarks from mediapipe's face models, run with ai-edge-litert.
+
+This re-implements, in numpy and OpenCV, the parts of mediapipe's
+``face_landmark_front_cpu`` graph that a still image needs:
+
+1. BlazeFace detection (short range, 128x128; full range, 192x192, as a
+   fallback for small faces in wide shots): SSD anchors, box and keypoint
+   decoding, sigmoid scores, weighted non-maximum suppression.
+2. The region of interest for each face: the detector box centre, rotated so
+   the eye line (detector keypoints 0 -> 1) is horizontal, scaled 1.5x and
+   made square on its long side.
+3. The 468-point face mesh on a 192x192 crop of that region, mapped back to
+   the image with the inverse of the crop's affine transform; then once more
+   on the crop the mesh itself gives (FaceLandmarkLandmarksToRoi), as
+   mediapipe's tracking would on the next video frame.
+
+mediapipe itself is not a dependency: its model files ship in
+``imagetalk/data/models`` (see ``PROVENANCE.md`` there).
+
+Drawings are harder than photos for these models, so :func:`find_faces` tries
+a few rescue variants of the image (white margin, shrunk copy, grey with more
+contrast) when the image as it is gives no trusted face.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from importlib import resources
+
+import cv2
+import numpy as np
+from ai_edge_litert.interpreter import Interpreter
+
+from imagetalk.errors import ImageInputError
+from imagetalk.types import FaceLandmarks
+
+__all__ = ["find_faces", "FaceMeshModels", "Detection", "get_models"]
+
+NUM_LANDMARKS = 468
+LANDMARK_INPUT = 192
+#: Faces whose landmark model says "face present" below this are not trusted.
+MIN_PRESENCE = 0.5
+#: Keypoint order of BlazeFace detections.
+KEYPOINTS = ("right_eye", "left_eye", "nose_tip", "mouth", "right_ear", "left_ear")
+
+
+# --------------------------------------------------------------------------- detector configuration
+
+
+@dataclass(frozen=True)
+class _DetectorSpec:
+    """The options mediapipe's face_detection_*.pbtxt give the detector calculators."""
+
+    file: str
+    input_size: int
+    strides: tuple[int, ...]
+    anchors_per_layer: int  # one aspect ratio 1.0 (+1 interpolated scale when 2)
+    min_score: float
+    nms_iou: float = 0.3
+
+
+SHORT_RANGE = _DetectorSpec(
+    file="face_detection_short_range.tflite",
+    input_size=128,
+    strides=(8, 16, 16, 16),
+    anchors_per_layer=2,
+    min_score=0.5,
+)
+FULL_RANGE = _DetectorSpec(
+    file="face_detection_full_range_sparse.tflite",
+    input_size=192,
+    strides=(4,),
+    anchors_per_layer=1,
+    min_score=0.6,
+)
+
+
+def _anchors(spec: _DetectorSpec) -> np.ndarray:
+    """Anchor centres (N, 2) in normalized input coordinates.
+
+    With ``fixed_anchor_size`` every anchor is 1x1, so only the centres matter.
+    Consecutive layers with the same stride share one grid, as in mediapipe's
+    SsdAnchorsCalculator: their anchors are emitted together, cell by cell.
+    """
+    centres = []
+    i = 0
+    strides = spec.strides
+    while i < len(strides):
+        j = i
+        while j < len(strides) and strides[j] == strides[i]:
+            j += 1
+        per_cell = spec.anchors_per_layer * (j - i)
+        grid = int(np.ceil(spec.input_size / strides[i]))
+        ys, xs = np.mgrid[0:grid, 0:grid]
+        cell = np.stack([(xs + 0.5) / grid, (ys + 0.5) / grid], axis=-1).reshape(-1, 2)
+        centres.append(np.repeat(cell, per_cell, axis=0))
+        i = j
+    return np.concatenate(centres).astype(np.float64)
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One face found by the detector, in image pixels.
+
+    Attributes
+    ----------
+    box_px : (4,) float array
+        ``x, y, w, h`` of the face box.
+    keypoints_px : (6, 2) float array
+        x, y of the six keypoints, in :data:`KEYPOINTS` order.
+    score : float
+        Detector confidence in [0, 1].
+    """
+
+    box_px: np.ndarray
+    keypoints_px: np.ndarray
+    score: float
+
+
+def _iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """IoU of one ``x0, y0, x1, y1`` box against many."""
+    ix0 = np.maximum(box[0], boxes[:, 0])
+    iy0 = np.maximum(box[1], boxes[:, 1])
+    ix1 = np.minimum(box[2], boxes[:, 2])
+    iy1 = np.minimum(box[3], boxes[:, 3])
+    inter = np.clip(ix1 - ix0, 0, None) * np.clip(iy1 - iy0, 0, None)
+    area = (box[2] - box[0]) * (box[3] - box[1])
+    areas = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
+    union = area + areas - inter
+    return np.where(union > 0, inter / np.maximum(union, 1e-12), 0.0)
+
+
+def _weighted_nms(
+    boxes: np.ndarray, keypoints: np.ndarray, scores: np.ndarray, iou: float
+) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """mediapipe's WEIGHTED non-max suppression.
+
+    The best remaining detection absorbs every other one overlapping it by more
+    than ``iou``; the merged box and keypoints are the score-weighted mean of the
+    group (steadier than keeping only the best), the score is the best one's.
+    """
+    order = np.argsort(-scores)
+    boxes, keypoints, scores = boxes[order], keypoints[order], scores[order]
+    alive = np.ones(len(scores), dtype=bool)
+    out = []
+    for k in range(len(scores)):
+        if not alive[k]:
+            continue
+        group = alive & (_iou(boxes[k], boxes) > iou)
+        group[k] = True
+        w = scores[group][:, None]
+        box = (boxes[group] * w).sum(0) / w.sum()
+        kps = (keypoints[group].reshape(int(group.sum()), -1) * w).sum(0) / w.sum()
+        out.append((box, kps.reshape(-1, 2), float(scores[k])))
+        alive &= ~group
+    return out
+
+
+# --------------------------------------------------------------------------- models
+
+
+def _read_model(name: str) -> bytes:
+    """Bytes of a model in package data (works from a zip or wheel too)."""
+    # One segment per step: on a namespace package joinpath takes only one.
+    return (resources.files("imagetalk") / "data" / "models" / name).read_bytes()
+
+
+class FaceMeshModels:
+    """The face detectors and the face-mesh model, with the maths around them.
+
+    Build it once (see :func:`get_models`): loading the interpreters costs far
+    more than running them. An instance is not thread-safe; use a lock or one
+    instance per thread.
+
+    Parameters
+    ----------
+    num_threads : int, optional
+        CPU threads for each interpreter.
+    """
+
+    def __init__(self, num_threads: int | None = None) -> None:
+        self._num_threads = num_threads
+        self._detectors: dict[str, tuple[Interpreter, np.ndarray]] = {}
+        self._mesh = self._interpreter("face_landmark.tflite")
+
+    def _interpreter(self, name: str) -> Interpreter:
+        it = Interpreter(model_content=_read_model(name), num_threads=self._num_threads)
+        it.allocate_tensors()
+        return it
+
+    def _detector(self, spec: _DetectorSpec) -> tuple[Interpreter, np.ndarray]:
+        # The full-range model is only a fallback: load it on first use.
+        if spec.file not in self._detectors:
+            self._detectors[spec.file] = (self._interpreter(spec.file), _anchors(spec))
+        return self._detectors[spec.file]
+
+    # ------------------------------------------------------------------ detection
+
+    def detect(self, image_rgb: np.ndarray, full_range: bool = False) -> list[Detection]:
+        """Run a BlazeFace detector.
+
+        Parameters
+        ----------
+        image_rgb : (H, W, 3) uint8 array
+            The image.
+        full_range : bool
+            Use the 192x192 full-range model (small faces far away) instead of
+            the 128x128 short-range one (faces within about 2 m of a camera).
+
+        Returns
+        -------
+        list of Detection
+            Best score first.
+        """
+        spec = FULL_RANGE if full_range else SHORT_RANGE
+        interp, anchors = self._detector(spec)
+        size = spec.input_size
+        h, w = image_rgb.shape[:2]
+        # Letterbox to a square, as mediapipe does (keep_aspect_ratio), so faces
+        # keep their shape; the padding is cut off again when mapping back.
+        side = max(h, w)
+        top, left = (side - h) // 2, (side - w) // 2
+        square = cv2.copyMakeBorder(
+            image_rgb, top, side - h - top, left, side - w - left, cv2.BORDER_CONSTANT, value=(0, 0, 0)
+        )
+        # INTER_AREA when shrinking: bilinear would alias thin lines in big images.
+        interp_flag = cv2.INTER_AREA if side > size else cv2.INTER_LINEAR
+        small = cv2.resize(square, (size, size), interpolation=interp_flag)
+        tensor = (small.astype(np.float32) / 127.5 - 1.0)[None]
+        interp.set_tensor(interp.get_input_details()[0]["index"], tensor)
+        interp.invoke()
+        outs = [interp.get_tensor(d["index"])[0] for d in interp.get_output_details()]
+        raw = next(o for o in outs if o.shape[-1] == 16).astype(np.float64)
+        logits = next(o for o in outs if o.shape[-1] == 1)[:, 0].astype(np.float64)
+
+        scores = 1.0 / (1.0 + np.exp(-np.clip(logits, -100.0, 100.0)))
+        keep = scores >= spec.min_score
+        if not keep.any():
+            return []
+        raw, anc, scores = raw[keep], anchors[keep], scores[keep]
+        # Fixed-size anchors: offsets are in input pixels, relative to the anchor centre.
+        cx = raw[:, 0] / size + anc[:, 0]
+        cy = raw[:, 1] / size + anc[:, 1]
+        bw = raw[:, 2] / size
+        bh = raw[:, 3] / size
+        boxes = np.stack([cx - bw / 2, cy - bh / 2, cx + bw / 2, cy + bh / 2], axis=1)
+        kps = raw[:, 4:16].reshape(-1, 6, 2) / size + anc[:, None, :]
+
+        dets = []
+        for box, kp, score in _weighted_nms(boxes, kps, scores, spec.nms_iou):
+            box_px = box * side - np.array([left, top, left, top], dtype=np.float64)
+            kp_px = kp * side - np.array([left, top], dtype=np.float64)
+            xywh = np.array([box_px[0], box_px[1], box_px[2] - box_px[0], box_px[3] - box_px[1]])
+            if xywh[2] <= 1 or xywh[3] <= 1:
+                continue
+            dets.append(Detection(box_px=xywh, keypoints_px=kp_px, score=score))
+        return dets
+
+    # ------------------------------------------------------------------ landmarks
+
+    @staticmethod
+    def roi_from_detection(det: Detection) -> tuple[np.ndarray, float, np.ndarray]:
+        """The face-mesh crop for a detection, as in FaceDetectionFrontDetectionToRoi.
+
+        Returns
+        -------
+        centre_px : (2,) float array
+        side_px : float
+            Side of the square crop.
+        x_axis : (2,) float array
+            Unit vector of the crop's x axis in the image (along the eye line).
+        """
+        x, y, w, h = det.box_px
+        centre = np.array([x + w / 2, y + h / 2])
+        eye_line = det.keypoints_px[1] - det.keypoints_px[0]
+        norm = float(np.hypot(*eye_line))
+        x_axis = eye_line / norm if norm > 1e-6 else np.array([1.0, 0.0])
+        # Scale 1.5x then square on the long side, so the whole head with some
+        # margin is in the crop, as the mesh model was trained.
+        side = 1.5 * max(w, h)
+        return centre, side, x_axis
+
+    def landmarks(
+        self, image_rgb: np.ndarray, centre: np.ndarray, side: float, x_axis: np.ndarray
+    ) -> tuple[np.ndarray, float]:
+        """Run the face mesh on one rotated square crop.
+
+        Parameters
+        ----------
+        image_rgb : (H, W, 3) uint8 array
+        centre, side, x_axis
+            The crop, as from :meth:`roi_from_detection`.
+
+        Returns
+        -------
+        points_px : (468, 3) float64 array
+            x, y in image pixels; z in crop pixels scaled to image pixels.
+        presence : float
+            The model's face-presence score in [0, 1].
+        """
+        y_axis = np.array([-x_axis[1], x_axis[0]])  # x axis turned 90 deg clockwise (y is down)
+        half = side / 2
+        src = np.float32(
+            [
+                centre - half * x_axis - half * y_axis,
+                centre + half * x_axis - half * y_axis,
+                centre - half * x_axis + half * y_axis,
+            ]
+        )
+        n = LANDMARK_INPUT
+        dst = np.float32([[0, 0], [n, 0], [0, n]])
+        fwd = cv2.getAffineTransform(src, dst)
+        # Replicate the border as mediapipe's ImageToTensor does: a black frame
+        # around a face near the image edge would look like hair or a shadow.
+        crop = cv2.warpAffine(image_rgb, fwd, (n, n), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        tensor = (crop.astype(np.float32) / 255.0)[None]
+        mesh = self._mesh
+        mesh.set_tensor(mesh.get_input_details()[0]["index"], tensor)
+        mesh.invoke()
+        outs = [mesh.get_tensor(d["index"]).reshape(-1) for d in mesh.get_output_details()]
+        coords = next(o for o in outs if o.size == NUM_LANDMARKS * 3).astype(np.float64)
+        flag = float(next(o for o in outs if o.size == 1)[0])
+        presence = 1.0 / (1.0 + np.exp(-np.clip(flag, -100.0, 100.0)))
+
+        pts = coords.reshape(NUM_LANDMARKS, 3)
+        inv = cv2.invertAffineTransform(fwd)
+        xy = pts[:, :2] @ inv[:, :2].T + inv[:, 2]
+        z = pts[:, 2:] * (side / n)
+        return np.hstack([xy, z]), float(presence)
+
+    @staticmethod
+    def roi_from_landmarks(points_px: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+        """The face-mesh crop around a fitted mesh, as in FaceLandmarkLandmarksToRoi.
+
+        Rotation from landmark 33 to 263 (the outer eye corners); the centre and
+        size come from the landmarks' axis-aligned bounding box, scaled 1.5x and
+        square on the long side.
+
+        Returns
+        -------
+        centre_px, side_px, x_axis
+            As :meth:`roi_from_detection`.
+        """
+        xy = points_px[:, :2]
+        eye_line = xy[263] - xy[33]
+        norm = float(np.hypot(*eye_line))
+        x_axis = eye_line / norm if norm > 1e-6 else np.array([1.0, 0.0])
+        # Axis-aligned like mediapipe's, not in the rotated frame: a tilted face
+        # then gets a little more margin, which is what the model saw in tracking.
+        lo, hi = xy.min(axis=0), xy.max(axis=0)
+        return (lo + hi) / 2, float(1.5 * max(hi - lo)), x_axis
+
+    def faces(
+        self, image_rgb: np.ndarray, full_range: bool = False, refine: bool = True
+    ) -> list[FaceLandmarks]:
+        """Detect faces and fit the mesh to each; keep those the mesh trusts.
+
+        Parameters
+        ----------
+        image_rgb : (H, W, 3) uint8 array
+        full_range : bool
+            Which detector to use, see :meth:`detect`.
+        refine : bool
+            Run the mesh a second time on the crop its own first result gives.
+            mediapipe does the same from the second video frame on (landmark
+            tracking); on a still image it centres and rotates the crop better
+            than the coarse detector box does, which matters most for drawings.
+
+        Returns
+        -------
+        list of FaceLandmarks
+            In detection order, presence >= :data:`MIN_PRESENCE` only.
+        """
+        found = []
+        for det in self.detect(image_rgb, full_range=full_range):
+            pts, presence = self.landmarks(image_rgb, *self.roi_from_detection(det))
+            if presence < MIN_PRESENCE:
+                continue
+            if refine:
+                pts2, presence2 = self.landmarks(image_rgb, *self.roi_from_landmarks(pts))
+                # Keep the first fit if the second crop lost the face.
+                if presence2 >= MIN_PRESENCE:
+                    pts, presence = pts2, presence2
+            found.append(
+                FaceLandmarks(
+                    points_px=pts[:, :2].copy(),
+                    score=presence,
+                    box_px=tuple(float(v) for v in det.box_px),
+                )
+            )
+        return found
+
+
+_models: FaceMeshModels | None = None
+_models_lock = threading.Lock()
+
+
+def get_models() -> FaceMeshModels:
+    """The shared :class:`FaceMeshModels`, loaded on first call.
+
+    Returns
+    -------
+    FaceMeshModels
+    """
+    global _models
+    with _models_lock:
+        if _models is None:
+            _models = FaceMeshModels()
+        return _models
+
+
+# --------------------------------------------------------------------------- image preparation
+
+
+def _to_rgb(image: np.ndarray) -> np.ndarray:
+    """Any common uint8 image layout as contiguous HxWx3 RGB; alpha is put on white."""
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        raise ImageInputError(f"image has dtype {img.dtype}; give 8-bit pixels (uint8)")
+    if img.ndim == 2:
+        return np.ascontiguousarray(np.repeat(img[:, :, None], 3, axis=2))
+    if img.ndim != 3 or img.shape[2] not in (1, 2, 3, 4):
+        raise ImageInputError(f"image has shape {img.shape}; give HxW grey, HxWx3 RGB or HxWx4 RGBA")
+    if img.shape[0] < 8 or img.shape[1] < 8:
+        raise ImageInputError(f"image is only {img.shape[1]}x{img.shape[0]} pixels; give a larger image")
+    if img.shape[2] == 1:
+        return np.ascontiguousarray(np.repeat(img, 3, axis=2))
+    if img.shape[2] == 2:  # grey + alpha, as PNG clip art often is
+        img = np.concatenate([np.repeat(img[:, :, :1], 3, axis=2), img[:, :, 1:]], axis=2)
+    if img.shape[2] == 4:
+        # Transparent clip art is usually drawn for a light page; black (what
+        # dropping alpha gives) would hide dark outlines.
+        alpha = img[:, :, 3:4].astype(np.float32) / 255.0
+        rgb = img[:, :, :3].astype(np.float32) * alpha + 255.0 * (1.0 - alpha)
+        return np.clip(rgb + 0.5, 0, 255).astype(np.uint8)
+    return np.ascontiguousarray(img)
+
+
+def _pad_white(img: np.ndarray, frac: float) -> tuple[np.ndarray, float, np.ndarray]:
+    pad = int(round(frac * max(img.shape[:2])))
+    out = cv2.copyMakeBorder(img, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=(255, 255, 255))
+    return out, 1.0, np.array([pad, pad], dtype=np.float64)
+
+
+def _shrink(img: np.ndarray, max_side: int) -> tuple[np.ndarray, float, np.ndarray]:
+    h, w = img.shape[:2]
+    scale = max_side / max(h, w)
+    size = (max(1, round(w * scale)), max(1, round(h * scale)))
+    out = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+    # Use the exact per-axis scale that was applied; round() changed it slightly.
+    return out, float(np.mean([size[0] / w, size[1] / h])), np.zeros(2)
+
+
+def _grey_contrast(img: np.ndarray) -> np.ndarray:
+    grey = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+    grey = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8)).apply(grey)
+    return cv2.cvtColor(grey, cv2.COLOR_GRAY2RGB)
+
+
+def _variants(rgb: np.ndarray):
+    """The image and its rescue variants, each with how to map points back.
+
+    Yields ``(name, image, scale, offset, full_range)``; a point ``p`` in the
+    variant is ``(p - offset) / scale`` in the original.
+    """
+    ident = (1.0, np.zeros(2))
+    yield "original", rgb, *ident, False
+    # A white margin: the short-range detector wants some background around a
+    # face, and drawings are often cropped tight to the head.
+    padded, s, off = _pad_white(rgb, 0.25)
+    yield "padded", padded, s, off, False
+    # A shrunk copy: thin lines in big drawings alias away in the bilinear
+    # 192x192 crop; INTER_AREA keeps them as grey strokes.
+    if max(rgb.shape[:2]) > 320:
+        small, s2, _ = _shrink(rgb, 256)
+        padded, _, off2 = _pad_white(small, 0.25)
+        yield "shrunk", padded, s2, off2, False
+    # Grey with local contrast: pale sketches and odd colours.
+    padded, s, off = _pad_white(_grey_contrast(rgb), 0.25)
+    yield "grey", padded, s, off, False
+    # Small faces in a wide shot: the full-range detector.
+    yield "full_range", rgb, *ident, True
+
+
+def _map_back(face: FaceLandmarks, scale: float, offset: np.ndarray) -> FaceLandmarks:
+    if scale == 1.0 and not offset.any():
+        return face
+    pts = (face.points_px - offset) / scale
+    x, y, w, h = face.box_px
+    box = ((x - offset[0]) / scale, (y - offset[1]) / scale, w / scale, h / scale)
+    return FaceLandmarks(points_px=pts, score=face.score, box_px=tuple(float(v) for v in box))
+
+
+def find_faces(image_rgb: np.ndarray) -> tuple[FaceLandmarks, ...]:
+    """Find faces and their 468 mediapipe face-mesh landmarks.
+
+    The image is tried as it is first; if no face is trusted, rescue variants
+    follow in order (white margin, shrunk copy, grey with local contrast, the
+    full-range detector for small faces) and the first that finds a face wins.
+    A face is trusted when the landmark model's presence score is at least 0.5.
+
+    Parameters
+    ----------
+    image_rgb : (H, W, 3) uint8 array
+        RGB image. HxW grey and HxWx4 RGBA (composited on white) are accepted too.
+
+    Returns
+    -------
+    tuple of FaceLandmarks
+        Largest face (by detector box area) first; empty if none was found.
+        ``points_px`` is (468, 2) float64 in the given image's pixels, ``score``
+        the landmark presence, ``box_px`` the detector box ``(x, y, w, h)``.
+
+    Raises
+    ------
+    ImageInputError
+        If the array is not an 8-bit image of a usable shape.
+    """
+    rgb = _to_rgb(image_rgb)
+    models = get_models()
+    for _name, img, scale, offset, full_range in _variants(rgb):
+        with _models_lock:
+            faces = models.faces(img, full_range=full_range)
+        if faces:
+            mapped = [_map_back(f, scale, offset) for f in faces]
+            mapped.sort(key=lambda f: -(f.box_px[2] * f.box_px[3]))
+            return tuple(mapped)
+    return ()

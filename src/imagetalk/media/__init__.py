@@ -1,0 +1,1 @@
+"""Media stage: reading images and video frames, writing MP4 files."""

@@ -1,0 +1,169 @@
+"""Reading the user's picture: a still image or a frame of a video clip.
+
+The paper takes faces from photographs, video clips and drawings. Still
+images go through OpenCV (which applies EXIF orientation); anything OpenCV
+cannot read, such as GIF, WebP animations and video files, goes through PyAV.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+import av
+import cv2
+import numpy as np
+
+from imagetalk.errors import ImageInputError, OutputError
+
+__all__ = ["load_image", "video_frames", "is_video", "to_rgb8", "write_png"]
+
+_VIDEO_SUFFIXES = {".mp4", ".mov", ".mkv", ".avi", ".webm", ".m4v", ".mpg", ".mpeg", ".gif", ".flv", ".wmv"}
+_FIX = "give a PNG or JPEG photo, drawing or painting of a face"
+
+
+def is_video(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` names a video (or animated image) by its suffix."""
+    return Path(path).suffix.lower() in _VIDEO_SUFFIXES
+
+
+def to_rgb8(pixels: np.ndarray) -> np.ndarray:
+    """Any decoded image as 8-bit RGB; transparency is composited on white.
+
+    Parameters
+    ----------
+    pixels : array
+        HxW grey, HxWx3 BGR or HxWx4 BGRA, 8 or 16 bits, as OpenCV decodes.
+
+    Returns
+    -------
+    (H, W, 3) uint8 array, RGB
+    """
+    if pixels.dtype == np.uint16:
+        pixels = (pixels / 257.0 + 0.5).astype(np.uint8)
+    elif pixels.dtype != np.uint8:
+        scaled = np.clip(pixels.astype(np.float64), 0, 1 if pixels.dtype.kind == "f" else 255)
+        pixels = (scaled * (255 if pixels.dtype.kind == "f" else 1) + 0.5).astype(np.uint8)
+    if pixels.ndim == 2:
+        return cv2.cvtColor(pixels, cv2.COLOR_GRAY2RGB)
+    if pixels.shape[2] == 4:
+        alpha = pixels[:, :, 3:4].astype(np.float32) / 255.0
+        colour = pixels[:, :, :3].astype(np.float32)
+        pixels = (colour * alpha + 255.0 * (1.0 - alpha) + 0.5).astype(np.uint8)
+    return cv2.cvtColor(np.ascontiguousarray(pixels[:, :, :3]), cv2.COLOR_BGR2RGB)
+
+
+def _check_size(image: np.ndarray, name: str) -> np.ndarray:
+    height, width = image.shape[:2]
+    if min(height, width) < 16:
+        raise ImageInputError(f"image {name!r} is only {width}x{height} pixels; {_FIX} at least 64 pixels wide")
+    return image
+
+
+def load_image(path: str | os.PathLike[str]) -> np.ndarray:
+    """Read a still image as RGB.
+
+    Parameters
+    ----------
+    path : path-like
+        PNG, JPEG, BMP, TIFF, WebP ...; 16-bit, grey, palette and transparent
+        images are converted. EXIF orientation is honoured.
+
+    Returns
+    -------
+    (H, W, 3) uint8 array, RGB
+
+    Raises
+    ------
+    ImageInputError
+        If the file is missing, empty, truncated or not an image.
+    """
+    name = str(path)
+    try:
+        data = Path(path).read_bytes()
+    except FileNotFoundError:
+        raise ImageInputError(f"image {name!r} does not exist; check the path") from None
+    except IsADirectoryError:
+        raise ImageInputError(f"{name!r} is a folder, not an image; {_FIX}") from None
+    except OSError as error:
+        raise ImageInputError(f"image {name!r} cannot be read ({error.strerror}); check its permissions") from None
+    if not data:
+        raise ImageInputError(f"image {name!r} is empty; {_FIX}")
+    buffer = np.frombuffer(data, dtype=np.uint8)
+    raw = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED)
+    if raw is None:
+        # GIF and other formats OpenCV lacks: take the first frame through FFmpeg.
+        try:
+            return _check_size(next(frame for _, frame in video_frames(path)), name)
+        except (ImageInputError, StopIteration):
+            raise ImageInputError(f"{name!r} is not an image OpenCV or FFmpeg can decode (corrupt, truncated or "
+                                  f"another kind of file); {_FIX}") from None
+    if raw.ndim == 3 and raw.shape[2] == 4:
+        image = to_rgb8(raw)
+    else:
+        # Decode again with IMREAD_COLOR, which applies the EXIF orientation.
+        flags = cv2.IMREAD_COLOR | (cv2.IMREAD_ANYDEPTH if raw.dtype == np.uint16 else 0)
+        oriented = cv2.imdecode(buffer, flags)
+        image = to_rgb8(oriented if oriented is not None else raw)
+    return _check_size(image, name)
+
+
+def video_frames(path: str | os.PathLike[str], start_s: float = 0.0) -> Iterator[tuple[float, np.ndarray]]:
+    """Decode frames of a video or animated image, from ``start_s`` on.
+
+    Parameters
+    ----------
+    path : path-like
+        Any container FFmpeg reads.
+    start_s : float
+        Skip frames before this time.
+
+    Yields
+    ------
+    (float, (H, W, 3) uint8 array)
+        Each frame's time in seconds and its RGB pixels.
+
+    Raises
+    ------
+    ImageInputError
+        If the file cannot be opened or has no video stream.
+    """
+    name = str(path)
+    if not Path(path).exists():
+        raise ImageInputError(f"video {name!r} does not exist; check the path")
+    try:
+        container = av.open(str(path))
+    except (av.FFmpegError, OSError, UnicodeDecodeError) as error:
+        raise ImageInputError(f"{name!r} cannot be decoded as an image or video ({error}); {_FIX}") from None
+    with container:
+        if not container.streams.video:
+            raise ImageInputError(f"{name!r} has no pictures in it; {_FIX}")
+        stream = container.streams.video[0]
+        try:
+            for frame in container.decode(stream):
+                time_s = float(frame.time) if frame.time is not None else 0.0
+                if time_s + 1e-6 >= start_s:
+                    yield time_s, frame.to_ndarray(format="rgb24")
+        except av.FFmpegError as error:
+            raise ImageInputError(f"{name!r} is damaged ({error}); {_FIX}") from None
+
+
+def write_png(path: str | os.PathLike[str], image: np.ndarray) -> None:
+    """Write an RGB image as PNG, atomically (a temporary file, then a rename)."""
+    target = Path(path)
+    ok, encoded = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise OutputError(f"cannot encode {str(target)!r} as PNG")
+    try:
+        handle, temp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}.", suffix=".png")
+    except OSError as error:
+        raise OutputError(f"cannot write {str(target)!r} ({error.strerror}); choose another path") from None
+    try:
+        with os.fdopen(handle, "wb") as out:
+            out.write(encoded.tobytes())
+        os.replace(temp, target)
+    except BaseException:
+        Path(temp).unlink(missing_ok=True)
+        raise

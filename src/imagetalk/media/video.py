@@ -1,0 +1,121 @@
+"""Writing the talking face as an MP4 file (H.264 video, AAC audio).
+
+The file is written under a temporary name beside the target and renamed
+only when complete, so a crash, Ctrl-C or full disk never leaves a broken
+file under the user's name.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections.abc import Iterable
+from fractions import Fraction
+from pathlib import Path
+
+import av
+import numpy as np
+from tqdm import tqdm
+
+from imagetalk.errors import OutputError
+
+__all__ = ["frame_count", "write_mp4"]
+
+_AAC_FRAME = 1024  # samples per AAC frame
+
+
+def frame_count(duration_s: float, fps: int) -> int:
+    """How many video frames cover ``duration_s`` seconds (at least one)."""
+    return max(1, math.ceil(duration_s * fps - 1e-9))
+
+
+def write_mp4(path: str | os.PathLike[str], frames: Iterable[np.ndarray], n_frames: int, fps: int,
+              audio: np.ndarray, sample_rate: int, progress: bool = False) -> Path:
+    """Encode frames and audio into an MP4 file, atomically.
+
+    Parameters
+    ----------
+    path : path-like
+        The output file; its folder must exist.
+    frames : iterable of (H, W, 3) uint8 arrays
+        RGB frames with even width and height, exactly ``n_frames`` of them.
+    n_frames : int
+        Number of frames, used for the progress bar and to pad the audio so
+        both streams last ``n_frames / fps`` seconds.
+    fps : int
+        Frames per second.
+    audio : (N,) float32 array
+        Mono samples in [-1, 1].
+    sample_rate : int
+        Audio samples per second.
+    progress : bool
+        Show a progress bar with ETA on standard error.
+
+    Returns
+    -------
+    Path
+        The written file.
+
+    Raises
+    ------
+    OutputError
+        If the folder is missing or not writable.
+    """
+    target = Path(path)
+    if not target.parent.is_dir():
+        raise OutputError(f"cannot write {str(target)!r}: the folder {str(target.parent)!r} does not exist; "
+                          "create it or choose another path")
+    try:
+        handle, temp_name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}.", suffix=".part.mp4")
+        os.close(handle)
+    except OSError as error:
+        raise OutputError(f"cannot write into {str(target.parent)!r} ({error.strerror}); choose another "
+                          "output path") from None
+    temp = Path(temp_name)
+    try:
+        _encode(temp, frames, n_frames, fps, audio, sample_rate, progress)
+        os.replace(temp, target)
+    except BaseException:
+        temp.unlink(missing_ok=True)
+        raise
+    return target
+
+
+def _encode(path: Path, frames: Iterable[np.ndarray], n_frames: int, fps: int, audio: np.ndarray,
+            sample_rate: int, progress: bool) -> None:
+    total_samples = round(n_frames * sample_rate / fps)
+    samples = np.zeros(total_samples, dtype=np.float32)
+    used = min(total_samples, len(audio))
+    samples[:used] = audio[:used]
+    with av.open(str(path), mode="w", format="mp4") as container:
+        video = None
+        sound = container.add_stream("aac", rate=sample_rate, layout="mono")
+        bar = tqdm(total=n_frames, unit="frame", desc="rendering", disable=not progress, leave=False)
+        written = 0
+        for rgb in frames:
+            if video is None:
+                height, width = rgb.shape[:2]
+                video = container.add_stream("libx264", rate=Fraction(fps, 1))
+                video.width, video.height = width, height
+                video.pix_fmt = "yuv420p"
+                video.options = {"crf": "18", "preset": "veryfast"}
+                video.codec_context.time_base = Fraction(1, fps)
+            frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
+            frame.pts = written
+            frame.time_base = Fraction(1, fps)
+            container.mux(video.encode(frame))
+            written += 1
+            bar.update(1)
+        bar.close()
+        if video is None or written != n_frames:
+            raise RuntimeError(f"expected {n_frames} frames, got {written}")
+        container.mux(video.encode(None))
+        for start in range(0, total_samples, _AAC_FRAME):
+            chunk = samples[start:start + _AAC_FRAME]
+            frame = av.AudioFrame.from_ndarray(chunk[None, :], format="flt", layout="mono")
+            frame.sample_rate = sample_rate
+            frame.pts = start
+            frame.time_base = Fraction(1, sample_rate)
+            container.mux(sound.encode(frame))
+        container.mux(sound.encode(None))

@@ -1,0 +1,342 @@
+"""The whole chain, composed: image + Chinese text -> a talking face.
+
+    text -> syllables -> speech -> mouth timeline
+    image -> landmarks -> fitted Talk Mask
+    (timeline, mask, expressions) -> frame_at(t) -> MP4
+
+Each arrow is one stage in its own package; the stages meet only here, and
+only through the types in :mod:`imagetalk.types`. The CLI, and any other
+front end, call this module and nothing below it.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from imagetalk.animate.life import Life, LifeSettings
+from imagetalk.animate.pose import blend_offsets, mouth_weights
+from imagetalk.animate.timing import TimingRules, build_timeline
+from imagetalk.animate.visemes import viseme
+from imagetalk.errors import FaceNotFoundError, ImageInputError, SettingsError, VoiceError
+from imagetalk.face.landmarks import find_faces
+from imagetalk.face.mask import (
+    expression_to_image,
+    fit_to_box,
+    fit_to_landmarks,
+    load_expressions,
+    load_fitted_mask,
+    load_talk_mask,
+    save_fitted_mask,
+)
+from imagetalk.media.image import is_video, load_image, video_frames, write_png
+from imagetalk.media.video import frame_count, write_mp4
+from imagetalk.render.mouth import fill_mouth, sample_mouth_colours
+from imagetalk.render.overlay import draw_mesh
+from imagetalk.render.warp import MeshWarper
+from imagetalk.speech.espeak import EspeakVoice
+from imagetalk.text.syllables import to_items
+from imagetalk.types import FittedMask, Speech, Syllable, Timeline
+
+__all__ = ["Settings", "Face", "Video", "VOICES", "read_face", "fit_face", "speak", "pad_speech", "animate",
+           "renderer", "say", "items_json", "timeline_json", "save_mask", "save_preview"]
+
+#: Voices by name. Each makes a voice object with ``speak(items, rate) -> Speech``.
+VOICES: dict[str, Callable[[], object]] = {"espeak": EspeakVoice}
+_MAX_DEFAULT_SIDE = 1920
+_VIDEO_SCAN_S = 10.0
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Everything a user can choose about one utterance; the only copy of each default.
+
+    Attributes
+    ----------
+    fps : int
+        Video frames per second.
+    size : int or None
+        Long side of the output in pixels; ``None`` keeps the image's size (at most 1920).
+    voice : str
+        A name in :data:`VOICES`.
+    rate : float
+        Speaking rate, 1.0 is normal.
+    timing : TimingRules
+        The paper's b and c, and the coarticulation method.
+    life : LifeSettings
+        Blinking, head motion and perturbation.
+    """
+
+    fps: int = 30
+    size: int | None = None
+    voice: str = "espeak"
+    rate: float = 1.0
+    timing: TimingRules = field(default_factory=TimingRules)
+    life: LifeSettings = field(default_factory=LifeSettings)
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.fps <= 120:
+            raise SettingsError(f"--fps {self.fps} is out of range; use 1 to 120 (30 is usual)")
+        if self.size is not None and not 32 <= self.size <= 4096:
+            raise SettingsError(f"--size {self.size} is out of range; use 32 to 4096 pixels")
+        if self.voice not in VOICES:
+            raise SettingsError(f"unknown voice {self.voice!r}; use one of: {', '.join(VOICES)}")
+
+
+@dataclass(frozen=True, eq=False)
+class Face:
+    """A picture with the Talk Mask fitted to it.
+
+    Attributes
+    ----------
+    image : (H, W, 3) uint8 array
+        The neutral face, RGB, cropped to even width and height.
+    mask : FittedMask
+        The Talk Mask on this image.
+    """
+
+    image: np.ndarray
+    mask: FittedMask
+
+
+@dataclass(frozen=True, eq=False)
+class Video:
+    """A talking face: sound, mouth timeline, and every frame as a function of time.
+
+    Attributes
+    ----------
+    speech : Speech
+        Audio and the time span of every syllable.
+    timeline : Timeline
+        The mouth key frames.
+    fps : int
+        Frames per second for :meth:`frames` and :meth:`save`.
+    frame_at : callable
+        ``frame_at(time_s) -> (H, W, 3) uint8`` RGB frame.
+    """
+
+    speech: Speech
+    timeline: Timeline
+    fps: int
+    frame_at: Callable[[float], np.ndarray]
+
+    @property
+    def n_frames(self) -> int:
+        """Frames needed to cover the whole utterance."""
+        return frame_count(self.speech.duration_s, self.fps)
+
+    def frames(self) -> Iterator[np.ndarray]:
+        """Every frame, in order."""
+        for index in range(self.n_frames):
+            yield self.frame_at(index / self.fps)
+
+    def save(self, path: str | os.PathLike[str], progress: bool = False) -> Path:
+        """Write an MP4 with H.264 video and AAC audio (atomically)."""
+        return write_mp4(path, self.frames(), self.n_frames, self.fps, self.speech.audio,
+                         self.speech.sample_rate, progress=progress)
+
+
+def read_face(path: str | os.PathLike[str], frame_time_s: float | None = None) -> tuple[np.ndarray, str]:
+    """Read the picture to animate: a still image, or a frame of a video clip.
+
+    For a video, the frame at ``frame_time_s`` is used, or else the first
+    frame (in the first ten seconds) in which a face is found.
+
+    Returns
+    -------
+    (image, description)
+        RGB pixels and a short description of where they came from.
+    """
+    if not is_video(path):
+        return load_image(path), str(path)
+    start = frame_time_s or 0.0
+    for time_s, frame in video_frames(path, start_s=start):
+        if frame_time_s is not None or find_faces(frame):
+            return frame, f"{path} at {time_s:.2f} s"
+        if time_s > start + _VIDEO_SCAN_S:
+            break
+    if frame_time_s is not None:
+        raise ImageInputError(f"video {str(path)!r} has no frame at {frame_time_s} s; choose an earlier "
+                              "--frame-time")
+    raise FaceNotFoundError(f"no face found in the first {_VIDEO_SCAN_S:.0f} s of {str(path)!r}; choose a frame "
+                            "with --frame-time, or fit the mask by hand with --box or --mask")
+
+
+def fit_face(image: np.ndarray, name: str = "the image", mask_path: str | os.PathLike[str] | None = None,
+             box_px: tuple[float, float, float, float] | None = None, face_index: int = 0) -> Face:
+    """Fit the Talk Mask: from a saved mask file, a box, or face landmarks.
+
+    Raises
+    ------
+    FaceNotFoundError
+        If landmarks are needed and no face is found.
+    """
+    height, width = image.shape[:2]
+    image = np.ascontiguousarray(image[: height - height % 2, : width - width % 2])
+    size = (image.shape[1], image.shape[0])
+    generic = load_talk_mask()
+    if mask_path is not None:
+        return Face(image, load_fitted_mask(mask_path, generic, size))
+    if box_px is not None:
+        return Face(image, fit_to_box(generic, box_px, size))
+    faces = find_faces(image)
+    if not faces:
+        raise FaceNotFoundError(f"no face found in {name!r}; fit the mask by hand with --box X,Y,W,H or "
+                                "--mask MASK.json")
+    if face_index >= len(faces):
+        raise SettingsError(f"--face {face_index} asked for, but only {len(faces)} face(s) found in {name!r}; "
+                            f"use 0 to {len(faces) - 1}")
+    return Face(image, fit_to_landmarks(generic, faces[face_index], size))
+
+
+def speak(text: str, voice: str = "espeak", rate: float = 1.0) -> Speech:
+    """Chinese text to audio with the time span of every syllable."""
+    items = to_items(text)
+    try:
+        make_voice = VOICES[voice]
+    except KeyError:
+        raise VoiceError(f"unknown voice {voice!r}; use one of: {', '.join(VOICES)}") from None
+    return make_voice().speak(items, rate=rate)
+
+
+def pad_speech(speech: Speech, lead_s: float = 0.25, tail_s: float = 0.35) -> Speech:
+    """Silence before and after the speech.
+
+    The mouth must take its shape before the first sound (paper §4.1, rule 1)
+    and close again after the last one, so the video needs a moment of
+    silence at each end.
+    """
+    lead = round(lead_s * speech.sample_rate)
+    tail = round(tail_s * speech.sample_rate)
+    audio = np.concatenate([np.zeros(lead, np.float32), speech.audio.astype(np.float32),
+                            np.zeros(tail, np.float32)])
+    spans = tuple((start + lead / speech.sample_rate, end + lead / speech.sample_rate)
+                  for start, end in speech.spans_s)
+    return Speech(audio, speech.sample_rate, speech.items, spans, speech.voice)
+
+
+def animate(speech: Speech, rules: TimingRules = TimingRules()) -> Timeline:
+    """Speech to mouth key frames, by the paper's viseme and timing rules."""
+    shapes = [viseme(item.initial, item.final) if isinstance(item, Syllable) else () for item in speech.items]
+    return build_timeline(speech.items, speech.spans_s, shapes, speech.duration_s, rules)
+
+
+def renderer(face: Face, timeline: Timeline, settings: Settings = Settings(), seed: int = 0
+             ) -> Callable[[float], np.ndarray]:
+    """``frame_at(time_s)`` for one face and one timeline."""
+    generic = load_talk_mask()
+    pool = load_expressions()
+    height, width = face.image.shape[:2]
+    scale = 1.0
+    long_side = max(width, height)
+    target = settings.size or min(long_side, _MAX_DEFAULT_SIDE)
+    if target != long_side:
+        scale = target / long_side
+    out_size = (max(2, round(width * scale / 2) * 2), max(2, round(height * scale / 2) * 2))
+    scale_xy = np.array([out_size[0] / width, out_size[1] / height])
+    warper = MeshWarper(face.image, face.mask.vertices_px, face.mask.triangles, output_size=out_size)
+    inner = np.array(generic.groups["inner_lip_upper"] + generic.groups["inner_lip_lower"][-2:0:-1])
+    outer = np.array(generic.groups["outer_lip_upper"] + generic.groups["outer_lip_lower"][-2:0:-1])
+    dark, teeth = sample_mouth_colours(face.image, face.mask.vertices_px[outer])
+    mouth_height = np.ptp(face.mask.vertices_px[outer][:, 1]) or 1.0
+    neutral_gap = _gap(face.mask.vertices_px, generic.groups)
+    life = Life(settings.life, generic, seed=seed, duration_s=timeline.duration_s)
+
+    def frame_at(time_s: float) -> np.ndarray:
+        weights = mouth_weights(timeline, time_s)
+        weights.update(life.expressions(time_s))
+        vertices = expression_to_image(face.mask, blend_offsets(pool, weights))
+        vertices = life.move(time_s, vertices)
+        # Pixel centres are at integer coordinates, so scaling maps (v + 0.5) to (v + 0.5) * scale.
+        output_vertices = (vertices + 0.5) * scale_xy - 0.5
+        frame = warper.warp(output_vertices)
+        opening = (_gap(vertices, generic.groups) - neutral_gap) / mouth_height
+        if opening > 0.02:
+            fill_mouth(frame, output_vertices[inner], dark, float(min(opening * 1.5, 1.0)), colour_teeth=teeth)
+        return frame
+
+    return frame_at
+
+
+def _gap(vertices: np.ndarray, groups: dict[str, tuple[int, ...]]) -> float:
+    """Distance between the middle of the upper and lower inner lips, in pixels."""
+    upper, lower = groups["inner_lip_upper"], groups["inner_lip_lower"]
+    middle = len(upper) // 2
+    return float(np.linalg.norm(vertices[lower[middle]] - vertices[upper[middle]]))
+
+
+def say(image: str | os.PathLike[str] | np.ndarray | Face, text: str, settings: Settings = Settings(),
+        seed: int = 0) -> Video:
+    """Make a face talk: the Python API in one call.
+
+    Parameters
+    ----------
+    image : path, RGB array or Face
+        The face picture (a path may name a video clip), or a face already fitted.
+    text : str
+        Chinese text, Traditional or Simplified.
+    settings : Settings
+        Frame rate, size, voice, timing and life-like motion.
+    seed : int
+        Makes blinking and motion reproducible.
+
+    Returns
+    -------
+    Video
+        Call ``.save("out.mp4")`` to write it.
+
+    Examples
+    --------
+    >>> import imagetalk  # doctest: +SKIP
+    >>> imagetalk.say("face.jpg", "你好").save("hello.mp4")  # doctest: +SKIP
+    """
+    if isinstance(image, Face):
+        face = image
+    elif isinstance(image, np.ndarray):
+        face = fit_face(image)
+    else:
+        pixels, name = read_face(image)
+        face = fit_face(pixels, name)
+    speech = pad_speech(speak(text, settings.voice, settings.rate))
+    timeline = animate(speech, settings.timing)
+    return Video(speech, timeline, settings.fps, renderer(face, timeline, settings, seed))
+
+
+def items_json(text: str) -> list[dict[str, object]]:
+    """The syllables and pauses of ``text`` as JSON-ready dictionaries (``imagetalk pinyin --json``)."""
+    result: list[dict[str, object]] = []
+    for item in to_items(text):
+        if isinstance(item, Syllable):
+            result.append({"text": item.text, "pinyin": item.pinyin, "spoken": item.spoken,
+                           "initial": item.initial, "final": item.final, "zhuyin": item.zhuyin,
+                           "word": item.word})
+        else:
+            result.append({"pause": round(item.seconds, 3), "text": item.text})
+    return result
+
+
+def timeline_json(timeline: Timeline) -> dict[str, object]:
+    """A timeline as a JSON-ready dictionary: ``duration`` and ``syllables`` (times in seconds)."""
+    return {
+        "duration": round(timeline.duration_s, 4),
+        "syllables": [{"text": s.text, "spoken": s.spoken, "start": round(s.start_s, 4),
+                       "end": round(s.end_s, 4), "shapes": list(s.shapes)} for s in timeline.syllables],
+        "keys": [{"time": round(k.time_s, 4), "shape": k.shape, "weight": round(k.weight, 4)}
+                 for k in timeline.keys],
+    }
+
+
+def save_mask(face: Face, path: str | os.PathLike[str]) -> None:
+    """Save the face's fitted mask as JSON (for ``--mask``)."""
+    save_fitted_mask(face.mask, path)
+
+
+def save_preview(face: Face, path: str | os.PathLike[str]) -> None:
+    """Draw the fitted mesh over the image and write it as PNG (atomically)."""
+    picture = draw_mesh(face.image, face.mask.vertices_px, face.mask.triangles,
+                        fixed=load_talk_mask().roles != "face")
+    write_png(path, picture)

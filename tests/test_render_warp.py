@@ -1,0 +1,295 @@
+"""Tests of the piecewise-affine mesh warp and the mouth painter."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from imagetalk.render.mouth import fill_mouth, sample_mouth_colours
+from imagetalk.render.warp import MeshWarper
+
+
+def grid_mesh(w: int, h: int, nx: int, ny: int, pad: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """A regular grid from pixel (-pad, -pad) to (w-1+pad, h-1+pad), two triangles per cell."""
+    xs = np.linspace(-pad, w - 1.0 + pad, nx)
+    ys = np.linspace(-pad, h - 1.0 + pad, ny)
+    gx, gy = np.meshgrid(xs, ys)
+    verts = np.column_stack([gx.ravel(), gy.ravel()])
+    tris = []
+    for j in range(ny - 1):
+        for i in range(nx - 1):
+            a = j * nx + i
+            b, c, d = a + 1, a + nx, a + nx + 1
+            tris += [(a, b, d), (a, d, c)]
+    return verts, np.array(tris)
+
+
+def textured(w: int, h: int, seed: int = 0) -> np.ndarray:
+    """Smooth random texture (so bilinear sampling errors stay small)."""
+    rng = np.random.default_rng(seed)
+    img = rng.integers(0, 256, (h // 4 + 2, w // 4 + 2, 3), dtype=np.uint8)
+    return cv2.resize(img, (w, h), interpolation=cv2.INTER_CUBIC)
+
+
+def interior(verts: np.ndarray, w: int, h: int) -> np.ndarray:
+    """Mask of vertices not on the image border (those may move)."""
+    return (verts[:, 0] > 0) & (verts[:, 0] < w - 1) & (verts[:, 1] > 0) & (verts[:, 1] < h - 1)
+
+
+def reference_warp(
+    img: np.ndarray, src: np.ndarray, tgt: np.ndarray, tris: np.ndarray, ids: np.ndarray
+) -> np.ndarray:
+    """Remap with maps built per pixel in numpy from the triangle ids: the ground truth.
+
+    The float maps go through ``cv2.convertMaps`` because the warper uses
+    OpenCV's fixed-point maps (1/32 px); OpenCV 5 samples float maps more finely.
+    """
+    h, w = ids.shape
+    gy, gx = np.mgrid[0:h, 0:w].astype(np.float64)
+    mx, my = gx.copy(), gy.copy()
+    for t in np.unique(ids[ids >= 0]):
+        d = np.c_[tgt[tris[t]], np.ones(3)]
+        m = np.linalg.solve(d, src[tris[t]])  # rows: x, y, 1 coefficients
+        sel = ids == t
+        mx[sel] = m[0, 0] * gx[sel] + m[1, 0] * gy[sel] + m[2, 0]
+        my[sel] = m[0, 1] * gx[sel] + m[1, 1] * gy[sel] + m[2, 1]
+    m1, m2 = cv2.convertMaps(mx.astype(np.float32), my.astype(np.float32), cv2.CV_16SC2)
+    return cv2.remap(img, m1, m2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+def test_identity_is_exact():
+    img = textured(97, 83)
+    src, tris = grid_mesh(97, 83, 7, 6)
+    warper = MeshWarper(img, src, tris)
+    out = warper.warp(src.copy())
+    assert np.array_equal(out, img)
+    assert warper.last_box is None
+
+
+def test_identity_rasterized_is_exact():
+    # Force every triangle through the scan converter: the inverse affine of an
+    # unmoved triangle is the identity up to rounding, which must vanish in the maps.
+    img = textured(64, 48)
+    src, tris = grid_mesh(64, 48, 5, 4)
+    src[interior(src, 64, 48)] += (0.37, -0.21)  # non-integer vertices
+    warper = MeshWarper(img, src, tris, static_tol_px=-1.0)
+    out = warper.warp(src.copy())
+    assert np.array_equal(out, img)
+
+
+def test_translation_moves_feature():
+    w, h = 120, 100
+    img = np.full((h, w, 3), 40, np.uint8)
+    cv2.circle(img, (60, 50), 4, (250, 250, 250), -1, lineType=cv2.LINE_AA)
+    src, tris = grid_mesh(w, h, 13, 11)  # 10 px cells (approximately)
+    tgt = src.copy()
+    near = np.hypot(src[:, 0] - 60, src[:, 1] - 50) < 22
+    shift = np.array([3.25, -2.5])
+    tgt[near] += shift
+    out = MeshWarper(img, src, tris).warp(tgt)
+
+    def centroid(im: np.ndarray) -> np.ndarray:
+        g = im[:, :, 0].astype(np.float64) - 40
+        g[g < 0] = 0
+        ys, xs = np.mgrid[0 : im.shape[0], 0 : im.shape[1]]
+        return np.array([(g * xs).sum() / g.sum(), (g * ys).sum() / g.sum()])
+
+    moved = centroid(out) - centroid(img)
+    assert np.allclose(moved, shift, atol=0.05), moved
+
+
+def test_matches_float_map_reference():
+    w, h = 80, 64
+    img = textured(w, h, seed=3)
+    src, tris = grid_mesh(w, h, 9, 8)
+    rng = np.random.default_rng(1)
+    tgt = src.copy()
+    inner = interior(src, w, h)
+    tgt[inner] += rng.uniform(-2.5, 2.5, (inner.sum(), 2))
+    warper = MeshWarper(img, src, tris)
+    out = warper.warp(tgt)
+    ref = reference_warp(img, src, tgt, tris, warper.triangle_ids(tgt))
+    diff = np.abs(out.astype(int) - ref.astype(int))
+    assert diff.max() <= 1  # float32 rounding of the reference maps may flip a 1/32 step
+    assert diff.mean() < 0.01
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_no_cracks_no_double_coverage(seed):
+    w, h = 64, 56
+    # Border vertices on the pixel-area boundary, so no pixel centre lies on the
+    # hull's edge (which the fill rule would give to nobody).
+    src, tris = grid_mesh(w, h, 12, 10, pad=0.5)
+    rng = np.random.default_rng(seed)
+    tgt = src.copy()
+    inner = interior(src, w, h)
+    # Small random motion keeps the mesh valid; quarter-pixel steps put many
+    # vertices and edges exactly on pixel centres, exercising the tie rule.
+    cell = min(w / 11, h / 9)
+    tgt[inner] += np.round(rng.uniform(-0.3, 0.3, (inner.sum(), 2)) * cell * 4) / 4
+    tgt[inner] = np.where(rng.random((inner.sum(), 1)) < 0.3, np.round(tgt[inner]), tgt[inner])
+    warper = MeshWarper(np.zeros((h, w, 3), np.uint8), src, tris)
+    ids = warper.triangle_ids(tgt)
+    # The hull is the whole image (corners and edges are fixed mesh vertices).
+    assert (ids >= 0).all()
+    # Exactly once: rasterizing triangles one by one must count each pixel once.
+    count = np.zeros((h, w), np.int32)
+    for t in range(len(tris)):
+        single = MeshWarper(np.zeros((h, w, 3), np.uint8), src, tris[t : t + 1])
+        count += single.triangle_ids(tgt) >= 0
+    assert (count == 1).all()
+
+
+def test_static_pixels_bit_identical():
+    w, h = 160, 120
+    img = textured(w, h, seed=5)
+    src, tris = grid_mesh(w, h, 17, 13)
+    tgt = src.copy()
+    mouth = np.hypot(src[:, 0] - 80, src[:, 1] - 80) < 15
+    tgt[mouth] += (1.5, 4.0)
+    warper = MeshWarper(img, src, tris)
+    out = warper.warp(tgt)
+    x0, y0, x1, y1 = warper.last_box
+    outside = np.ones((h, w), bool)
+    outside[y0:y1, x0:x1] = False
+    assert 0 < (~outside).mean() < 0.2
+    assert np.array_equal(out[outside], img[outside])
+    # Inside the box, pixels of static triangles are also exact.
+    moved_t = mouth[tris].any(axis=1)
+    ids = warper.triangle_ids(tgt)
+    static_px = (ids >= 0) & ~moved_t[np.maximum(ids, 0)]
+    assert np.array_equal(out[static_px], img[static_px])
+    assert not np.array_equal(out, img)
+
+
+def test_out_buffer_and_incremental():
+    w, h = 96, 80
+    img = textured(w, h, seed=7)
+    src, tris = grid_mesh(w, h, 9, 9)
+    warper = MeshWarper(img, src, tris)
+    inner = interior(src, w, h)
+    rng = np.random.default_rng(2)
+    buf = np.empty_like(img)
+    for _ in range(4):
+        tgt = src.copy()
+        sel = inner & (rng.random(len(src)) < 0.3)
+        tgt[sel] += rng.uniform(-3, 3, (sel.sum(), 2))
+        fresh = warper.warp(tgt)
+        got = warper.warp(tgt, out=buf, incremental=True)
+        assert got is buf
+        assert np.array_equal(fresh, buf)
+    # Back to neutral restores the source exactly.
+    warper.warp(src, out=buf, incremental=True)
+    assert np.array_equal(buf, img)
+
+
+def test_degenerate_triangles_do_not_crash():
+    w, h = 64, 64
+    img = textured(w, h, seed=9)
+    src, tris = grid_mesh(w, h, 5, 5)
+    tgt = src.copy()
+    # Collapse a row of interior vertices onto the row below (closed lips):
+    # the triangles between them get zero area.
+    row1 = np.isclose(src[:, 1], 15.75) & interior(src, w, h)
+    row2 = np.isclose(src[:, 1], 31.5) & interior(src, w, h)
+    tgt[row1, 1] = 31.5
+    tgt[6] = tgt[7]  # a point-degenerate triangle too
+    warper = MeshWarper(img, src, tris)
+    out = warper.warp(tgt)
+    assert out.shape == img.shape
+    ids = warper.triangle_ids(tgt)
+    assert row2.any() and (ids >= -1).all()
+    # Vertices far outside the image and fold-overs are handled as well.
+    tgt2 = src.copy()
+    tgt2[12] = (-500.0, 900.0)
+    warper.warp(tgt2)
+    with pytest.raises(ValueError):
+        warper.warp(np.full_like(src, np.nan))
+
+
+def test_uncovered_pixels_keep_identity():
+    w, h = 50, 40
+    img = textured(w, h, seed=4)
+    src = np.array([[10.0, 10.0], [30.0, 10.0], [20.0, 30.0]])
+    tris = np.array([[0, 1, 2]])
+    warper = MeshWarper(img, src, tris)
+    tgt = src + (4.0, 0.0)
+    out = warper.warp(tgt)
+    ids = warper.triangle_ids(tgt)
+    assert np.array_equal(out[ids < 0], img[ids < 0])
+    assert not np.array_equal(out[ids >= 0], img[ids >= 0])
+
+
+def test_scaled_output():
+    w, h = 128, 96
+    img = textured(w, h, seed=11)
+    src, tris = grid_mesh(w, h, 9, 7)
+    warper = MeshWarper(img, src, tris, output_size=(64, 48))
+    base = cv2.resize(img, (64, 48), interpolation=cv2.INTER_AREA)
+    assert np.array_equal(warper.warp(warper.neutral_target_px), base)
+    tgt = warper.neutral_target_px.copy()
+    tgt[30] += (1.0, 1.5)
+    out = warper.warp(tgt)
+    x0, y0, x1, y1 = warper.last_box
+    outside = np.ones((48, 64), bool)
+    outside[y0:y1, x0:x1] = False
+    assert np.array_equal(out[outside], base[outside])
+    assert np.abs(out.astype(int) - base.astype(int)).max() > 0
+    # Upscaling: a moved region is sampled straight from the source (one resample).
+    up = MeshWarper(img, src, tris, output_size=(256, 192))
+    tgt = up.neutral_target_px.copy()
+    tgt[30] += 2.0
+    res = up.warp(tgt)
+    assert res.shape == (192, 256, 3)
+
+
+# --------------------------------------------------------------------------- mouth
+
+
+def lip_polygon(cx: float, cy: float, half_w: float, half_h: float, n: int = 10) -> np.ndarray:
+    """Upper inner lip left→right, then lower inner lip right→left."""
+    xs = np.linspace(cx - half_w, cx + half_w, n)
+    u = (xs - cx) / half_w
+    upper = np.column_stack([xs, cy - half_h * (1 - u**2)])
+    lower = np.column_stack([xs[::-1][1:-1], (cy + half_h * (1 - u**2))[::-1][1:-1]])
+    return np.concatenate([upper, lower])
+
+
+def test_fill_mouth_darkens_inside_only():
+    frame = np.full((80, 100, 3), (200, 140, 130), np.uint8)
+    orig = frame.copy()
+    poly = lip_polygon(50.3, 40.2, 20.0, 8.0)
+    fill_mouth(frame, poly, (40, 15, 15), opening=0.8)
+    inside = np.zeros((80, 100), np.uint8)
+    cv2.fillPoly(inside, [np.round(poly).astype(np.int32)], 1)
+    core = cv2.erode(inside, np.ones((5, 5), np.uint8)).astype(bool)
+    near = cv2.dilate(inside, np.ones((5, 5), np.uint8)).astype(bool)
+    lum = frame.astype(int).sum(axis=2)
+    lum0 = orig.astype(int).sum(axis=2)
+    lower = core & (np.arange(80)[:, None] >= 40)
+    assert (lum[lower] < lum0[lower] * 0.6).all()
+    assert lum[core].mean() < lum0[core].mean() * 0.7
+    assert np.array_equal(frame[~near], orig[~near])
+    # Teeth: the band under the upper lip at the centre is lighter than the cavity below it.
+    assert lum[34, 50] > lum[42, 50] + 150
+    # Without opening no teeth show: the whole interior darkens.
+    frame2 = orig.copy()
+    fill_mouth(frame2, poly, (40, 15, 15), opening=0.0)
+    lum2 = frame2.astype(int).sum(axis=2)
+    assert (lum2[core] < lum0[core] * 0.6).all()
+    assert np.array_equal(frame2[~near], orig[~near])
+
+
+def test_fill_mouth_closed_is_noop_and_colours():
+    frame = np.full((40, 40, 3), 120, np.uint8)
+    before = frame.copy()
+    flat = np.array([[10.0, 20.0], [30.0, 20.0], [20.0, 20.05]])
+    fill_mouth(frame, flat, (30, 10, 10), opening=1.0)
+    assert np.array_equal(frame, before)
+    img = np.full((60, 60, 3), (220, 180, 160), np.uint8)
+    outer = lip_polygon(30, 30, 15, 6)
+    cv2.fillPoly(img, [np.round(outer).astype(np.int32)], (180, 60, 70))
+    dark, teeth = sample_mouth_colours(img, outer)
+    assert sum(dark) < 150 and dark[0] > dark[2]
+    assert min(teeth) > 150 and teeth[0] >= teeth[2]
