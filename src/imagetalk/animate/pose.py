@@ -52,9 +52,10 @@ def mouth_weights(timeline: Timeline, time_s: float) -> dict[str, float]:
     beta = (time_s - key_a.time_s) / span if span > 0 else 1.0
     alpha = 1.0 - beta
     weights: dict[str, float] = {}
-    weights[key_a.shape] = weights.get(key_a.shape, 0.0) + alpha * key_a.weight
-    weights[key_b.shape] = weights.get(key_b.shape, 0.0) + beta * key_b.weight
-    return weights
+    for shape, weight in ((key_a.shape, alpha * key_a.weight), (key_b.shape, beta * key_b.weight)):
+        if weight > 0:
+            weights[shape] = weights.get(shape, 0.0) + weight
+    return weights or {"rest": 1.0}
 
 
 def blend_offsets(pool: ExpressionPool, weights: dict[str, float]) -> np.ndarray:

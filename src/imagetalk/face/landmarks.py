@@ -24,7 +24,11 @@ contrast) when the image as it is gives no trusted face.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 import threading
+from collections.abc import Iterator
 from dataclasses import dataclass
 from importlib import resources
 
@@ -75,6 +79,28 @@ FULL_RANGE = _DetectorSpec(
     min_score=0.6,
 )
 
+
+
+@contextlib.contextmanager
+def _quiet_stderr() -> Iterator[None]:
+    """Silence the runtime's C-level "Created TensorFlow Lite XNNPACK delegate" line.
+
+    It is written straight to file descriptor 2, so Python-level redirection
+    cannot catch it; users of the command line should not see it.
+    """
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):
+        yield
+        return
+    try:
+        with open(os.devnull, "wb") as devnull:
+            os.dup2(devnull.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 
 def _anchors(spec: _DetectorSpec) -> np.ndarray:
     """Anchor centres (N, 2) in normalized input coordinates.
@@ -185,8 +211,9 @@ class FaceMeshModels:
         self._mesh = self._interpreter("face_landmark.tflite")
 
     def _interpreter(self, name: str) -> Interpreter:
-        it = Interpreter(model_content=_read_model(name), num_threads=self._num_threads)
-        it.allocate_tensors()
+        with _quiet_stderr():
+            it = Interpreter(model_content=_read_model(name), num_threads=self._num_threads)
+            it.allocate_tensors()
         return it
 
     def _detector(self, spec: _DetectorSpec) -> tuple[Interpreter, np.ndarray]:

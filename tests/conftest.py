@@ -1,0 +1,35 @@
+"""Shared fixtures: real faces and the shared test data folder (skipped cleanly when absent)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+@pytest.fixture(scope="session")
+def astronaut() -> np.ndarray:
+    """A real photo that ships with scikit-image (public domain, NASA), 512x512 RGB."""
+    data = pytest.importorskip("skimage.data")
+    return data.astronaut()
+
+
+@pytest.fixture(scope="session")
+def astronaut_png(tmp_path_factory, astronaut) -> Path:
+    import cv2
+
+    path = tmp_path_factory.mktemp("faces") / "astronaut.png"
+    cv2.imwrite(str(path), cv2.cvtColor(astronaut, cv2.COLOR_RGB2BGR))
+    return path
+
+
+@pytest.fixture(scope="session")
+def shared_faces() -> Path:
+    """The public-domain drawings in ../shared/data/faces, or skip."""
+    folder = SHARED_DATA / "faces"
+    if not folder.is_dir():
+        pytest.skip("../shared/data/faces is not here")
+    return folder

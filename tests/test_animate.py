@@ -1,0 +1,170 @@
+"""Visemes, the paper's syllable timing, interpolation and life-like motion."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from imagetalk.animate.life import Life, LifeSettings, blink_times
+from imagetalk.animate.pose import blend_offsets, mouth_weights
+from imagetalk.animate.timing import TimingRules, build_timeline
+from imagetalk.animate.visemes import SHAPES, final_shapes, viseme
+from imagetalk.face.mask import load_expressions, load_talk_mask
+from imagetalk.types import ExpressionPool, MouthKey, Pause, Syllable, Timeline
+
+
+def syllable(text: str, pinyin: str, initial: str, final: str) -> Syllable:
+    return Syllable(text=text, pinyin=pinyin, spoken=pinyin, initial=initial, final=final, zhuyin="")
+
+
+def test_fewer_than_ten_basic_shapes_besides_neutral():
+    assert SHAPES[0] == "rest"
+    assert len(SHAPES) - 1 < 10
+
+
+@pytest.mark.parametrize(("initial", "final", "expected"), [
+    ("b", "a", ("closed", "open")),
+    ("p", "o", ("closed", "round")),
+    ("m", "a", ("closed", "open")),
+    ("f", "u", ("lip_teeth", "round_close")),
+    ("d", "a", ("open",)),
+    ("g", "e", ("mid",)),
+    ("x", "iao", ("spread", "open", "round")),
+    ("zh", "i", ("teeth_forward",)),
+    ("s", "i", ("teeth",)),
+    ("j", "i", ("spread",)),
+    ("", "v", ("round_close",)),
+    ("h", "uang", ("round_close", "open")),
+])
+def test_plosives_shape_first_and_other_initials_dissolve(initial, final, expected):
+    assert viseme(initial, final) == expected
+
+
+def test_every_final_maps_to_known_shapes():
+    finals = ["a", "o", "e", "i", "u", "v", "ai", "ei", "ao", "ou", "an", "en", "ang", "eng", "ong", "er",
+              "ia", "ie", "iao", "iou", "ian", "in", "iang", "ing", "iong", "ua", "uo", "uai", "uei", "uan",
+              "uen", "uang", "ueng", "ve", "van", "vn", "n", "ng", "m", "anr", "weird"]
+    for final in finals:
+        shapes = final_shapes(final)
+        assert shapes and set(shapes) <= set(SHAPES) - {"rest"}
+
+
+def test_syllable_reaches_f1_at_b_and_fn_at_c():
+    # One syllable "ba" sounding from 1.0 s to 1.5 s (D = 0.5 s).
+    items = [syllable("爸", "ba4", "b", "a")]
+    timeline = build_timeline(items, [(1.0, 1.5)], [("closed", "open")], 2.0)
+    keys = [k for k in timeline.keys if k.shape != "rest"]
+    assert keys[0] == MouthKey(1.0, "closed")  # b = the sound's onset
+    # The window a..d starts 0.2 D before the onset, so c = a + 0.6 D = onset + 0.4 D.
+    assert keys[-1].shape == "open"
+    assert keys[-1].time_s == pytest.approx(1.0 + 0.4 * 0.5)
+    # The mouth opens from rest at a, before the sound (rule 1).
+    rest_before = [k for k in timeline.keys if k.shape == "rest" and 0 < k.time_s < 1.0]
+    assert rest_before and rest_before[-1].time_s == pytest.approx(1.0 - 0.2 * 0.5)
+    assert mouth_weights(timeline, 1.0) == {"closed": 1.0}
+
+
+def test_three_shapes_are_evenly_divided_between_b_and_c():
+    items = [syllable("小", "xiao3", "x", "iao")]
+    timeline = build_timeline(items, [(0.5, 1.5)], [("spread", "open", "round")], 2.0)
+    times = [k.time_s for k in timeline.keys if k.shape in ("spread", "open", "round")]
+    assert times == pytest.approx([0.5, 0.7, 0.9])
+
+
+def test_custom_b_and_c():
+    items = [syllable("八", "ba1", "b", "a")]
+    rules = TimingRules(start=0.1, end=0.9)
+    timeline = build_timeline(items, [(1.0, 2.0)], [("closed", "open")], 3.0, rules)
+    keys = [k for k in timeline.keys if k.shape != "rest"]
+    assert keys[0].time_s == pytest.approx(1.0)
+    assert keys[-1].time_s == pytest.approx(1.0 - 0.1 + 0.9)
+
+
+def test_timing_rules_reject_bad_values():
+    with pytest.raises(ValueError):
+        TimingRules(start=0.7, end=0.6)
+    with pytest.raises(ValueError):
+        TimingRules(coarticulation="sideways")
+
+
+def two_syllables(method: str) -> Timeline:
+    items = [syllable("媽", "ma1", "m", "a"), syllable("哥", "ge1", "g", "e")]
+    spans = [(0.5, 1.0), (1.0, 1.5)]
+    return build_timeline(items, spans, [("closed", "open"), ("mid",)], 2.0, TimingRules(coarticulation=method))
+
+
+def test_continuous_coarticulation_morphs_fn_into_next_f1():
+    timeline = two_syllables("continuous")
+    # Between Fn of 媽 (open, at 0.7 s) and F1 of 哥 (mid, at 1.0 s) there is no neutral key.
+    between = [k for k in timeline.keys if 0.7 < k.time_s < 1.0]
+    assert between == []
+    weights = mouth_weights(timeline, 0.85)
+    assert weights["open"] == pytest.approx(0.5) and weights["mid"] == pytest.approx(0.5)
+
+
+def test_neutral_coarticulation_contracts_toward_rest():
+    timeline = two_syllables("neutral")
+    # After c (0.7 s) the mouth contracts: at a of the next syllable (0.9 s), rB = 0.2 / 0.5.
+    transition = [k for k in timeline.keys if 0.7 < k.time_s < 1.0]
+    assert len(transition) == 1
+    assert transition[0].shape == "open"
+    assert transition[0].time_s == pytest.approx(0.9)
+    assert transition[0].weight == pytest.approx(1 - 0.2 / 0.5)
+
+
+def test_long_pause_closes_mouth_and_keys_are_monotonic():
+    items = [syllable("好", "hao3", "h", "ao"), Pause("。", 0.45), syllable("啊", "a5", "", "a")]
+    spans = [(0.2, 0.6), (0.6, 1.05), (1.05, 1.4)]
+    shapes = [("open", "round"), (), ("open",)]
+    timeline = build_timeline(items, spans, shapes, 1.8)
+    times = [k.time_s for k in timeline.keys]
+    assert times == sorted(times)
+    assert mouth_weights(timeline, 0.95) == {"rest": pytest.approx(1.0)}
+    assert timeline.keys[-1].shape == "rest"
+    assert [s.text for s in timeline.syllables] == ["好", "啊"]
+
+
+def test_interpolation_is_linear_between_keys():
+    timeline = Timeline(2.0, (MouthKey(0.0, "rest"), MouthKey(1.0, "open"), MouthKey(2.0, "spread")))
+    assert mouth_weights(timeline, -1.0) == {"rest": 1.0}
+    assert mouth_weights(timeline, 1.5) == {"open": 0.5, "spread": 0.5}
+    assert mouth_weights(timeline, 9.0) == {"spread": 1.0}
+    pool = ExpressionPool({"rest": np.zeros((2, 2)), "open": np.ones((2, 2)), "spread": np.full((2, 2), 3.0)})
+    assert blend_offsets(pool, mouth_weights(timeline, 1.5)) == pytest.approx(np.full((2, 2), 2.0))
+
+
+def test_blinks_are_semi_periodic_and_reproducible():
+    times = blink_times(120.0, seed=3)
+    assert np.array_equal(times, blink_times(120.0, seed=3))
+    assert not np.array_equal(times, blink_times(120.0, seed=4))
+    gaps = np.diff(times)
+    singles = gaps[gaps > 1.0]
+    assert singles.min() >= 2.0 and singles.max() <= 6.0 + 1e-9
+    assert 15 <= len(times) <= 70
+
+
+def test_blink_closes_fast_and_lasts_100_to_200_ms():
+    mask = load_talk_mask()
+    life = Life(LifeSettings(), mask, seed=1, duration_s=30.0)
+    start = float(blink_times(30.0, seed=1)[0])
+    samples = np.arange(start - 0.05, start + 0.4, 0.001)
+    weights = np.array([life.blink_weight(t) for t in samples])
+    closed = samples[weights > 0]
+    assert 0.1 <= closed.max() - closed.min() <= 0.2
+    peak = samples[weights.argmax()]
+    assert peak - closed.min() < closed.max() - peak  # closing is faster than opening
+
+
+def test_head_motion_and_jitter_move_the_face_but_not_the_guard_ring():
+    mask = load_talk_mask()
+    pool = load_expressions()
+    assert set(pool.names) >= set(SHAPES) | {"blink"}
+    life = Life(LifeSettings(blink=False, head=1.0, jitter_px=2.0), mask, seed=5, duration_s=10.0)
+    vertices = mask.vertices * 300 + 100
+    moved = life.move(2.3, vertices)
+    guard = mask.roles != "face"
+    assert np.array_equal(moved[guard], vertices[guard])
+    shift = np.linalg.norm(moved[~guard] - vertices[~guard], axis=1)
+    assert 0.1 < shift.max() < 15
+    still = Life(LifeSettings(blink=False, head=0.0, jitter_px=0.0), mask, seed=5, duration_s=10.0)
+    assert np.array_equal(still.move(2.3, vertices), vertices)
