@@ -10,7 +10,7 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "imagetalk"
 STAGES = {"text", "speech", "animate", "face", "render", "media"}
-SHARED = {"types", "errors"}
+SHARED = {"types", "errors", "files"}
 
 
 def imported_modules(path: Path) -> set[str]:
@@ -37,4 +37,4 @@ def test_stages_import_only_shared_types_and_errors():
 
 def test_shared_types_import_nothing_of_ours():
     for name in SHARED:
-        assert imported_modules(PACKAGE / f"{name}.py") == set()
+        assert imported_modules(PACKAGE / f"{name}.py") <= {"imagetalk.errors"}

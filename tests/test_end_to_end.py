@@ -119,9 +119,7 @@ def test_pixels_far_from_the_face_do_not_change(spoken, astronaut):
 
 def test_frames_are_reproducible_for_a_seed(astronaut):
     import imagetalk
-    from imagetalk.pipeline import Settings
-
-    from imagetalk.pipeline import renderer
+    from imagetalk.pipeline import Settings, renderer
 
     face = imagetalk.fit_face(astronaut)
     video = imagetalk.say(face, "你好", Settings(), seed=4)

@@ -167,17 +167,10 @@ def _write_timeline(path: str, video) -> None:
 
 
 def _atomic_write_text(path: str, text: str) -> None:
-    import tempfile
+    from imagetalk.files import atomic_path
 
-    target = Path(path)
-    handle, temp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8") as out:
-            out.write(text + "\n")
-        os.replace(temp, target)
-    except BaseException:
-        Path(temp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as temp:
+        temp.write_text(text + "\n", encoding="utf-8")
 
 
 def _run_say(args: argparse.Namespace, image_path: str, text: str, face_args: argparse.Namespace | None

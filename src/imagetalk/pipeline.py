@@ -35,7 +35,7 @@ from imagetalk.face.mask import (
 )
 from imagetalk.media.image import is_video, load_image, video_frames, write_png
 from imagetalk.media.video import frame_count, write_mp4
-from imagetalk.render.mouth import fill_mouth, sample_mouth_colours
+from imagetalk.render.mouth import fill_mouth, keep_source_interior, sample_mouth_colours
 from imagetalk.render.overlay import draw_mesh
 from imagetalk.render.warp import MeshWarper
 from imagetalk.speech.espeak import EspeakVoice
@@ -244,6 +244,9 @@ def renderer(face: Face, timeline: Timeline, settings: Settings = Settings(), se
     dark, teeth = sample_mouth_colours(face.image, face.mask.vertices_px[outer])
     mouth_height = np.ptp(face.mask.vertices_px[outer][:, 1]) or 1.0
     neutral_gap = _gap(face.mask.vertices_px, generic.groups)
+    upper_middle = generic.groups["inner_lip_upper"][len(generic.groups["inner_lip_upper"]) // 2]
+    # A source whose mouth is already open (a smile with teeth) keeps its own interior.
+    source_open = neutral_gap > 0.0
     life = Life(settings.life, generic, seed=seed, duration_s=timeline.duration_s)
 
     def frame_at(time_s: float) -> np.ndarray:
@@ -257,6 +260,10 @@ def renderer(face: Face, timeline: Timeline, settings: Settings = Settings(), se
         opening = (_gap(vertices, generic.groups) - neutral_gap) / mouth_height
         if opening > 0.02:
             fill_mouth(frame, output_vertices[inner], dark, float(min(opening * 1.5, 1.0)), colour_teeth=teeth)
+            if source_open:
+                shift = vertices[upper_middle] - face.mask.vertices_px[upper_middle]
+                keep_source_interior(frame, face.image, face.mask.vertices_px[inner], output_vertices[inner],
+                                     shift, scale_xy)
         return frame
 
     return frame_at

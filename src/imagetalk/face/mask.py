@@ -12,13 +12,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from imagetalk.errors import MaskFileError
+from imagetalk.files import atomic_path
 from imagetalk.types import ExpressionPool, FaceLandmarks, FittedMask, TalkMask
 
 __all__ = [
@@ -279,15 +279,8 @@ def save_fitted_mask(fitted: FittedMask, path: str | os.PathLike[str]) -> None:
         "source": fitted.source,
         "vertices": np.round(fitted.vertices_px / [width, height], 6).tolist(),
     }
-    target = Path(path)
-    handle, temp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8") as out:
-            json.dump(payload, out, indent=1)
-        os.replace(temp, target)
-    except BaseException:
-        Path(temp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as temp:
+        temp.write_text(json.dumps(payload, indent=1), encoding="utf-8")
 
 
 def load_fitted_mask(path: str | os.PathLike[str], mask: TalkMask, image_size: tuple[int, int]) -> FittedMask:

@@ -8,7 +8,6 @@ cannot read, such as GIF, WebP animations and video files, goes through PyAV.
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import cv2
 import numpy as np
 
 from imagetalk.errors import ImageInputError, OutputError
+from imagetalk.files import atomic_path
 
 __all__ = ["load_image", "video_frames", "is_video", "to_rgb8", "write_png"]
 
@@ -156,14 +156,5 @@ def write_png(path: str | os.PathLike[str], image: np.ndarray) -> None:
     ok, encoded = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
     if not ok:
         raise OutputError(f"cannot encode {str(target)!r} as PNG")
-    try:
-        handle, temp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}.", suffix=".png")
-    except OSError as error:
-        raise OutputError(f"cannot write {str(target)!r} ({error.strerror}); choose another path") from None
-    try:
-        with os.fdopen(handle, "wb") as out:
-            out.write(encoded.tobytes())
-        os.replace(temp, target)
-    except BaseException:
-        Path(temp).unlink(missing_ok=True)
-        raise
+    with atomic_path(target) as temp:
+        temp.write_bytes(encoded.tobytes())

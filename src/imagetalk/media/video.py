@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from collections.abc import Iterable
 from fractions import Fraction
 from pathlib import Path
@@ -18,7 +17,7 @@ import av
 import numpy as np
 from tqdm import tqdm
 
-from imagetalk.errors import OutputError
+from imagetalk.files import atomic_path
 
 __all__ = ["frame_count", "write_mp4"]
 
@@ -62,24 +61,9 @@ def write_mp4(path: str | os.PathLike[str], frames: Iterable[np.ndarray], n_fram
     OutputError
         If the folder is missing or not writable.
     """
-    target = Path(path)
-    if not target.parent.is_dir():
-        raise OutputError(f"cannot write {str(target)!r}: the folder {str(target.parent)!r} does not exist; "
-                          "create it or choose another path")
-    try:
-        handle, temp_name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}.", suffix=".part.mp4")
-        os.close(handle)
-    except OSError as error:
-        raise OutputError(f"cannot write into {str(target.parent)!r} ({error.strerror}); choose another "
-                          "output path") from None
-    temp = Path(temp_name)
-    try:
+    with atomic_path(path) as temp:
         _encode(temp, frames, n_frames, fps, audio, sample_rate, progress)
-        os.replace(temp, target)
-    except BaseException:
-        temp.unlink(missing_ok=True)
-        raise
-    return target
+    return Path(path)
 
 
 def _encode(path: Path, frames: Iterable[np.ndarray], n_frames: int, fps: int, audio: np.ndarray,

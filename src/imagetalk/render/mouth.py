@@ -17,7 +17,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["fill_mouth", "sample_mouth_colours"]
+__all__ = ["fill_mouth", "sample_mouth_colours", "keep_source_interior"]
 
 #: Sub-pixel bits for cv2.fillPoly: vertex positions keep 1/16 px precision.
 _SHIFT = 4
@@ -213,3 +213,56 @@ def sample_mouth_colours(
 def _rgb(v: np.ndarray) -> tuple[int, int, int]:
     """Round a 3-vector to an integer colour tuple."""
     return int(round(float(v[0]))), int(round(float(v[1]))), int(round(float(v[2])))
+
+
+def keep_source_interior(
+    frame: np.ndarray,
+    source: np.ndarray,
+    source_inner_px: np.ndarray,
+    frame_inner_px: np.ndarray,
+    shift_px: np.ndarray,
+    scale_xy: np.ndarray,
+) -> None:
+    """Show a mouth that is already open in the source (teeth, tongue) inside the new opening, in place.
+
+    A photo of a smile already shows teeth. Painting a cavity over them would
+    lose them, and stretching them with the warp makes them long. Instead the
+    source's own interior is carried along with the upper lip, the way upper
+    teeth ride on the upper jaw, and clipped to the new opening; the cavity
+    painted before shows wherever the moved interior does not reach.
+
+    Parameters
+    ----------
+    frame : (h, w, 3) uint8 array
+        The frame with the cavity already painted; modified in the new opening's box only.
+    source : (H, W, 3) uint8 array
+        The neutral image.
+    source_inner_px : (N, 2) float array
+        The inner lip contour of the neutral face, in source pixels.
+    frame_inner_px : (N, 2) float array
+        The inner lip contour now, in frame pixels.
+    shift_px : (2,) float array
+        How far the upper lip has moved, in source pixels.
+    scale_xy : (2,) float array
+        Frame pixels per source pixel.
+    """
+    box = _bbox(frame_inner_px, frame.shape, 2)
+    if box is None or _area(source_inner_px) < 2.0:
+        return
+    x0, y0, x1, y1 = box
+    opening = _coverage(frame_inner_px, box)
+    # Where each frame pixel of the box comes from in the source, pixel centres aligned.
+    xs = (np.arange(x0, x1, dtype=np.float32) + 0.5) / np.float32(scale_xy[0]) - 0.5 - np.float32(shift_px[0])
+    ys = (np.arange(y0, y1, dtype=np.float32) + 0.5) / np.float32(scale_xy[1]) - 0.5 - np.float32(shift_px[1])
+    map_x, map_y = np.meshgrid(xs, ys)
+    pixels = cv2.remap(source, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    source_box = _bbox(source_inner_px, source.shape, 2)
+    if source_box is None:
+        return
+    inside = np.zeros(source.shape[:2], np.float32)
+    sx0, sy0, sx1, sy1 = source_box
+    inside[sy0:sy1, sx0:sx1] = _coverage(source_inner_px, source_box)
+    carried = cv2.remap(inside, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    alpha = (opening * carried)[:, :, None]
+    region = frame[y0:y1, x0:x1].astype(np.float32)
+    frame[y0:y1, x0:x1] = (region * (1 - alpha) + pixels.astype(np.float32) * alpha + 0.5).astype(np.uint8)

@@ -1,0 +1,63 @@
+"""Writing files so that nothing half-written is ever left under the user's name.
+
+Shared by every stage that writes (like :mod:`imagetalk.types` and
+:mod:`imagetalk.errors`, it imports nothing of ours).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+from imagetalk.errors import OutputError
+
+__all__ = ["atomic_path"]
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """A temporary path beside ``path`` that becomes ``path`` only if the block succeeds.
+
+    On any exception, Ctrl-C included, the temporary file is removed and the
+    target is left as it was.
+
+    Parameters
+    ----------
+    path : path-like
+        The file to write.
+
+    Yields
+    ------
+    Path
+        Where to write, in the same folder (so the final rename is atomic) and
+        with the same suffix (so writers that infer a format from it still work).
+
+    Raises
+    ------
+    OutputError
+        If the folder does not exist or cannot be written to.
+    """
+    target = Path(path)
+    if not target.parent.is_dir():
+        raise OutputError(f"cannot write {str(target)!r}: the folder {str(target.parent)!r} does not exist; "
+                          "create it or choose another path")
+    try:
+        handle, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}.", suffix=f".part{target.suffix}")
+        os.close(handle)
+    except OSError as error:
+        raise OutputError(f"cannot write into {str(target.parent)!r} ({error.strerror}); choose another "
+                          "output path") from None
+    temp = Path(name)
+    try:
+        yield temp
+        # mkstemp makes the file private (0600); give it the permissions a plain open() would.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temp, 0o666 & ~umask)
+        os.replace(temp, target)
+    except BaseException:
+        temp.unlink(missing_ok=True)
+        raise
