@@ -5,12 +5,22 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from imagetalk.animate.life import Life, LifeSettings, blink_times
+from imagetalk.animate.emotion import emotion_weights, parse_emotion
+from imagetalk.animate.life import (
+    LifeSettings,
+    add_life,
+    blink_times,
+    blink_weight,
+    head_at,
+    head_curve,
+    move_head,
+    perturb,
+)
 from imagetalk.animate.pose import blend_offsets, mouth_weights
 from imagetalk.animate.timing import TimingRules, build_timeline
 from imagetalk.animate.visemes import SHAPES, final_shapes, viseme
 from imagetalk.face.mask import load_expressions, load_talk_mask
-from imagetalk.types import ExpressionPool, MouthKey, Pause, Syllable, Timeline
+from imagetalk.types import EmotionSegment, ExpressionPool, MouthKey, Pause, Syllable, Timeline
 
 
 def syllable(text: str, pinyin: str, initial: str, final: str) -> Syllable:
@@ -141,30 +151,82 @@ def test_blinks_are_semi_periodic_and_reproducible():
     singles = gaps[gaps > 1.0]
     assert singles.min() >= 2.0 and singles.max() <= 6.0 + 1e-9
     assert 15 <= len(times) <= 70
+    assert (gaps < 1.0).any()  # an occasional double blink
 
 
 def test_blink_closes_fast_and_lasts_100_to_200_ms():
-    mask = load_talk_mask()
-    life = Life(LifeSettings(), mask, seed=1, duration_s=30.0)
-    start = float(blink_times(30.0, seed=1)[0])
-    samples = np.arange(start - 0.05, start + 0.4, 0.001)
-    weights = np.array([life.blink_weight(t) for t in samples])
+    blinks = tuple(blink_times(30.0, seed=1))
+    start = blinks[0]
+    samples = np.arange(start - 0.05, start + 0.3, 0.001)
+    weights = np.array([blink_weight(blinks, t) for t in samples])
     closed = samples[weights > 0]
     assert 0.1 <= closed.max() - closed.min() <= 0.2
     peak = samples[weights.argmax()]
+    assert weights.max() == pytest.approx(1.0, abs=0.02)
     assert peak - closed.min() < closed.max() - peak  # closing is faster than opening
 
 
-def test_head_motion_and_jitter_move_the_face_but_not_the_guard_ring():
+def test_head_curve_is_smooth_bounded_and_livelier_while_speaking():
+    curve = head_curve(20.0, seed=2, strength=1.0, speaking_s=[(10.0, 20.0)])
+    values = np.array([[k.yaw, k.pitch, k.roll] for k in curve])
+    assert np.abs(values).max() <= 1.5
+    assert np.abs(np.diff(values, axis=0)).max() < 0.1  # smooth at 20 samples a second
+    assert np.abs(values[len(values) // 2 + 20:]).mean() > np.abs(values[: len(values) // 2 - 20]).mean() * 0.9
+    assert head_curve(5.0, seed=2, strength=0.0) == ()
+    assert head_at(curve, 3.025) == pytest.approx(
+        tuple((np.array(head_at(curve, 3.0)) + np.array(head_at(curve, 3.05))) / 2), abs=1e-9)
+
+
+def test_head_motion_and_jitter_move_the_face_within_bounds_but_not_the_guard_ring():
     mask = load_talk_mask()
     pool = load_expressions()
     assert set(pool.names) >= set(SHAPES) | {"blink"}
-    life = Life(LifeSettings(blink=False, head=1.0, jitter_px=2.0), mask, seed=5, duration_s=10.0)
     vertices = mask.vertices * 300 + 100
-    moved = life.move(2.3, vertices)
-    guard = mask.roles != "face"
-    assert np.array_equal(moved[guard], vertices[guard])
-    shift = np.linalg.norm(moved[~guard] - vertices[~guard], axis=1)
-    assert 0.1 < shift.max() < 15
-    still = Life(LifeSettings(blink=False, head=0.0, jitter_px=0.0), mask, seed=5, duration_s=10.0)
-    assert np.array_equal(still.move(2.3, vertices), vertices)
+    moving = mask.roles == "face"
+    centre, radius = vertices[moving].mean(axis=0), 150.0
+    moved = move_head(vertices, moving, centre, radius, (1.0, -1.0, 0.5))
+    assert np.array_equal(moved[~moving], vertices[~moving])
+    shift = np.linalg.norm(moved[moving] - vertices[moving], axis=1)
+    assert 1.0 < shift.max() < 12.0
+    jittered = perturb(vertices, moving, centre, radius, 1.7, 2.0, seed=3)
+    offsets = np.abs(jittered - vertices)
+    assert offsets[~moving].max() == 0
+    assert 0.3 < offsets[moving].max() <= 2.0
+    assert np.array_equal(perturb(vertices, moving, centre, radius, 1.7, 0.0, seed=3), vertices)
+
+
+def test_add_life_fills_the_timeline():
+    base = Timeline(10.0, (MouthKey(0.0, "rest"),))
+    lively = add_life(base, LifeSettings(blink=True, head=1.0, jitter_px=1.5), seed=9)
+    assert lively.blinks_s and lively.head and lively.jitter_px == 1.5 and lively.seed == 9
+    still = add_life(base, LifeSettings(blink=False, head=0.0, jitter_px=0.0), seed=9)
+    assert still.blinks_s == () and still.head == () and still.jitter_px == 0.0
+
+
+def test_emotions_fade_and_parse():
+    segments = [EmotionSegment(1.0, 3.0, "happy", 0.8)]
+    assert emotion_weights(segments, 0.5) == {}
+    assert emotion_weights(segments, 2.0) == {"happy": pytest.approx(0.8)}
+    assert emotion_weights(segments, 1.15) == {"happy": pytest.approx(0.4)}
+    assert parse_emotion("surprise:0.25") == ("surprise", 0.25)
+    for bad in ("joy", "happy:2", "happy:much"):
+        with pytest.raises(ValueError, match="happy"):
+            parse_emotion(bad)
+
+
+def test_emotions_may_not_part_lips_closed_for_b_p_m():
+    pool = ExpressionPool({"closed": np.zeros((2, 2)), "gape": np.array([[0.0, -0.1], [0.0, 0.2]])})
+    pairs = np.array([[0, 1]])
+    both = blend_offsets(pool, {"closed": 1.0, "gape": 1.0}, pairs, frozenset({"closed"}), frozenset({"gape"}))
+    assert both[1, 1] - both[0, 1] == pytest.approx(0.0)
+    assert both[0, 1] == pytest.approx(0.05)  # what moves both lips together stays
+    alone = blend_offsets(pool, {"gape": 1.0}, pairs, frozenset({"closed"}), frozenset({"gape"}))
+    assert alone[1, 1] - alone[0, 1] == pytest.approx(0.3)
+
+
+def test_ease_is_optional_and_keeps_the_keys():
+    linear = Timeline(1.0, (MouthKey(0.0, "rest"), MouthKey(1.0, "open")))
+    eased = Timeline(1.0, linear.keys, ease=True)
+    assert mouth_weights(linear, 0.25)["open"] == pytest.approx(0.25)
+    assert mouth_weights(eased, 0.25)["open"] == pytest.approx(0.15625)
+    assert mouth_weights(eased, 1.0) == mouth_weights(linear, 1.0)

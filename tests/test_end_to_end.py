@@ -95,7 +95,7 @@ def test_lips_open_for_a_and_close_for_b_and_m(spoken, astronaut):
             closed.append(mouth_measures(frames[round(item["start"] * fps)], reference))
     open_gap, open_dark = np.median(opened, axis=0)
     closed_gap, closed_dark = np.median(closed, axis=0)
-    assert open_gap > closed_gap + 0.15, (open_gap, closed_gap)
+    assert open_gap > closed_gap + 0.1 and open_gap > 2 * closed_gap, (open_gap, closed_gap)
     assert open_dark > closed_dark + 0.1, (open_dark, closed_dark)
 
 
@@ -119,12 +119,12 @@ def test_pixels_far_from_the_face_do_not_change(spoken, astronaut):
 
 def test_frames_are_reproducible_for_a_seed(astronaut):
     import imagetalk
-    from imagetalk.pipeline import Settings, renderer
+    from imagetalk.pipeline import Settings, animate, renderer
 
     face = imagetalk.fit_face(astronaut)
     video = imagetalk.say(face, "你好", Settings(), seed=4)
-    again = renderer(face, video.timeline, Settings(), seed=4)
-    other = renderer(face, video.timeline, Settings(), seed=5)
+    again = renderer(face, video.timeline, Settings())
+    other = renderer(face, animate(video.speech, Settings(), seed=5), Settings())
     for time_s in (0.3, 0.5, 0.9):
         assert np.array_equal(video.frame_at(time_s), again(time_s))
     assert not np.array_equal(video.frame_at(0.5), other(0.5))

@@ -24,10 +24,12 @@ examples:
   imagetalk say clip.mp4 --text-file speech.txt -o out.mp4 --timeline out.json
   imagetalk fit face.jpg -o face.mask.json --preview check.png
   imagetalk say drawing.png "大家好" --box 120,80,200,240 -o out.mp4
+  imagetalk say face.jpg "你好" --emotion happy:0.7 --visemes mouth.tsv --params face.bin
+  imagetalk say face.jpg --from-timeline out.json -o again.mp4
   imagetalk pinyin "銀行長江" --json
 
 exit codes: 0 ok, 1 other error, 2 bad option, 3 bad image, 4 no face, 5 bad text,
-            6 bad mask file, 7 voice problem, 8 cannot write output
+            6 bad mask file, 7 voice problem, 8 cannot write output, 9 bad timeline file
 """
 
 DEMO_TEXT = "你好，我是圖像說話。給我一張臉，我就能說中文。"
@@ -77,7 +79,16 @@ def _parser() -> argparse.ArgumentParser:
                              "(default 1, 0 keeps the head still)")
         command.add_argument("--jitter", type=float, default=1.0, metavar="PX", help="perturbation of the mask "
                              "in pixels (default 1, paper: 1-3)")
-        command.add_argument("--timeline", metavar="OUT.json", help="also write the syllable timeline as JSON")
+        command.add_argument("--emotion", metavar="NAME[:STRENGTH]", help="hold an emotion under the speech: "
+                             "happy, sad, anger, horror or surprise, strength 0 to 1 (e.g. happy:0.6)")
+        command.add_argument("--ease", action="store_true", help="ease in and out between mouth key frames "
+                             "instead of the paper's linear morph")
+        command.add_argument("--timeline", metavar="OUT.json", help="also write the whole timeline as JSON "
+                             "(syllables, mouth keys, blinks, head curve, emotions)")
+        command.add_argument("--visemes", metavar="OUT.tsv", help="also write the mouth shapes as Rhubarb Lip "
+                             "Sync TSV (time, letter A-H or X), for 2D animation")
+        command.add_argument("--params", metavar="OUT.bin", help="also write the per-frame vertex offsets as a "
+                             "compact stream (.bin) or JSON (.json): model-based coding, paper §1.1.3")
         command.add_argument("--quiet", action="store_true", help="no progress bar")
 
     say = commands.add_parser("say", help="make a face speak text, written as MP4",
@@ -89,6 +100,8 @@ def _parser() -> argparse.ArgumentParser:
     say.add_argument("--text-file", metavar="FILE", help="read the text from FILE (UTF-8 or Big-5), - for "
                      "standard input")
     say.add_argument("--encoding", help="force the text file's encoding: utf-8, cp950 or big5hkscs")
+    say.add_argument("--from-timeline", metavar="IN.json", help="re-render a timeline saved with --timeline, "
+                     "without the voice (the video is silent); no TEXT needed")
     face_options(say)
     speech_options(say)
 
@@ -143,9 +156,18 @@ def _settings(args: argparse.Namespace):
         raise SettingsError(f"--head {args.head} is out of range; use 0 to 2")
     if not 0 <= args.jitter <= 5:
         raise SettingsError(f"--jitter {args.jitter} is out of range; use 0 to 5 pixels")
+    emotion = None
+    if args.emotion:
+        from imagetalk.animate.emotion import parse_emotion
+
+        try:
+            emotion = parse_emotion(args.emotion)
+        except ValueError as error:
+            raise SettingsError(f"--emotion: {error}") from None
     return Settings(fps=args.fps, size=args.size, voice=args.voice, rate=args.rate,
                     timing=TimingRules(coarticulation=args.coarticulation),
-                    life=LifeSettings(blink=not args.no_blink, head=args.head, jitter_px=args.jitter))
+                    life=LifeSettings(blink=not args.no_blink, head=args.head, jitter_px=args.jitter),
+                    emotion=emotion, ease=args.ease)
 
 
 def _check_output(path: str, *inputs: str | None) -> None:
@@ -160,38 +182,30 @@ def _check_output(path: str, *inputs: str | None) -> None:
                             "it or choose another path")
 
 
-def _write_timeline(path: str, video) -> None:
-    from imagetalk.pipeline import timeline_json
-
-    _atomic_write_text(path, json.dumps(timeline_json(video.timeline), ensure_ascii=False, indent=1))
-
-
-def _atomic_write_text(path: str, text: str) -> None:
-    from imagetalk.files import atomic_path
-
-    with atomic_path(path) as temp:
-        temp.write_text(text + "\n", encoding="utf-8")
-
-
-def _run_say(args: argparse.Namespace, image_path: str, text: str, face_args: argparse.Namespace | None
+def _run_say(args: argparse.Namespace, image_path: str, text: str | None, face_args: argparse.Namespace | None
              ) -> int:
     from imagetalk import pipeline
 
     output = args.output or "out.mp4"
     _check_output(output, image_path, getattr(args, "mask", None))
-    if args.timeline:
-        _check_output(args.timeline, image_path)
+    for extra in (args.timeline, args.visemes, args.params):
+        if extra:
+            _check_output(extra, image_path)
     settings = _settings(args)
+    saved = getattr(args, "from_timeline", None)
+    timeline = pipeline.load_timeline(saved) if saved else None
     started = time.perf_counter()
     if face_args is not None:
         pixels, name = pipeline.read_face(image_path, face_args.frame_time)
         face = pipeline.fit_face(pixels, name, face_args.mask, face_args.box, face_args.face)
     else:
         face = pipeline.fit_face(pipeline.read_face(image_path)[0], image_path)
-    video = pipeline.say(face, text, settings, seed=args.seed)
+    if timeline is not None:
+        video = pipeline.replay(face, timeline, settings)
+    else:
+        video = pipeline.say(face, text, settings, seed=args.seed)
     video.save(output, progress=not args.quiet and sys.stderr.isatty())
-    if args.timeline:
-        _write_timeline(args.timeline, video)
+    pipeline.write_exports(video, args.timeline, args.visemes, args.params)
     elapsed = time.perf_counter() - started
     syllables = len(video.timeline.syllables)
     print(f"wrote {output}: {syllables} syllables, {video.speech.duration_s:.1f} s of speech, "
@@ -206,7 +220,8 @@ def _main(argv: Sequence[str] | None) -> int:
         parser.print_help()
         return 2
     if args.command == "say":
-        return _run_say(args, args.image, _read_text(args), args)
+        text = None if args.from_timeline and args.text is None and args.text_file is None else _read_text(args)
+        return _run_say(args, args.image, text, args)
     if args.command == "demo":
         face = resources.files("imagetalk").joinpath("data", "faces", "demo_face.png")
         with resources.as_file(face) as face_path:

@@ -16,6 +16,7 @@ __all__ = [
     "VoiceError",
     "OutputError",
     "SettingsError",
+    "TimelineFileError",
 ]
 
 
@@ -65,3 +66,9 @@ class OutputError(ImageTalkError):
     """The output file cannot be written."""
 
     exit_code = 8
+
+
+class TimelineFileError(ImageTalkError):
+    """A saved timeline file is broken or of another version."""
+
+    exit_code = 9

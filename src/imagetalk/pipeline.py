@@ -11,6 +11,9 @@ front end, call this module and nothing below it.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import json
 import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -18,11 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
-from imagetalk.animate.life import Life, LifeSettings
+from imagetalk.animate.emotion import EMOTIONS, emotion_weights
+from imagetalk.animate.export import encode_params, params_json, timeline_from_json, timeline_to_json, visemes_tsv
+from imagetalk.animate.life import LifeSettings, add_life, blink_weight, head_at, move_head, perturb
 from imagetalk.animate.pose import blend_offsets, mouth_weights
 from imagetalk.animate.timing import TimingRules, build_timeline
-from imagetalk.animate.visemes import viseme
-from imagetalk.errors import FaceNotFoundError, ImageInputError, SettingsError, VoiceError
+from imagetalk.animate.visemes import SHAPES, viseme
+from imagetalk.errors import FaceNotFoundError, ImageInputError, SettingsError, TimelineFileError, VoiceError
 from imagetalk.face.landmarks import find_faces
 from imagetalk.face.mask import (
     expression_to_image,
@@ -33,6 +38,7 @@ from imagetalk.face.mask import (
     load_talk_mask,
     save_fitted_mask,
 )
+from imagetalk.files import atomic_path
 from imagetalk.media.image import is_video, load_image, video_frames, write_png
 from imagetalk.media.video import frame_count, write_mp4
 from imagetalk.render.mouth import fill_mouth, keep_source_interior, sample_mouth_colours
@@ -40,14 +46,18 @@ from imagetalk.render.overlay import draw_mesh
 from imagetalk.render.warp import MeshWarper
 from imagetalk.speech.espeak import EspeakVoice
 from imagetalk.text.syllables import to_items
-from imagetalk.types import FittedMask, Speech, Syllable, Timeline
+from imagetalk.types import EmotionSegment, ExpressionPool, FittedMask, Speech, Syllable, Timeline
 
 __all__ = ["Settings", "Face", "Video", "VOICES", "read_face", "fit_face", "speak", "pad_speech", "animate",
-           "renderer", "say", "items_json", "timeline_json", "save_mask", "save_preview"]
+           "Poser", "pose_at", "renderer", "say", "video_of", "replay", "load_timeline",
+           "write_exports", "items_json", "timeline_json", "save_mask", "save_preview"]
 
 #: Voices by name. Each makes a voice object with ``speak(items, rate) -> Speech``.
 VOICES: dict[str, Callable[[], object]] = {"espeak": EspeakVoice}
 _MAX_DEFAULT_SIDE = 1920
+#: Mouth shapes that close the lips: emotions may not part the lips while these are shown.
+_LIP_CLOSING = frozenset({"closed", "lip_teeth"})
+_MOUTH_SHAPES = frozenset(SHAPES)
 _VIDEO_SCAN_S = 10.0
 
 
@@ -69,6 +79,10 @@ class Settings:
         The paper's b and c, and the coarticulation method.
     life : LifeSettings
         Blinking, head motion and perturbation.
+    emotion : (str, float) or None
+        An emotion and its strength held under the whole speech.
+    ease : bool
+        Ease in and out between key frames instead of the paper's linear morph.
     """
 
     fps: int = 30
@@ -77,8 +91,12 @@ class Settings:
     rate: float = 1.0
     timing: TimingRules = field(default_factory=TimingRules)
     life: LifeSettings = field(default_factory=LifeSettings)
+    emotion: tuple[str, float] | None = None
+    ease: bool = False
 
     def __post_init__(self) -> None:
+        if self.emotion is not None and self.emotion[0] not in EMOTIONS:
+            raise SettingsError(f"unknown emotion {self.emotion[0]!r}; use one of {', '.join(EMOTIONS)}")
         if not 1 <= self.fps <= 120:
             raise SettingsError(f"--fps {self.fps} is out of range; use 1 to 120 (30 is usual)")
         if self.size is not None and not 32 <= self.size <= 4096:
@@ -117,12 +135,18 @@ class Video:
         Frames per second for :meth:`frames` and :meth:`save`.
     frame_at : callable
         ``frame_at(time_s) -> (H, W, 3) uint8`` RGB frame.
+    pose_at : callable
+        ``pose_at(time_s) -> (V, 2)`` mask vertices in source-image pixels.
+    face : Face
+        The fitted face being animated.
     """
 
     speech: Speech
     timeline: Timeline
     fps: int
     frame_at: Callable[[float], np.ndarray]
+    pose_at: Callable[[float], np.ndarray]
+    face: Face
 
     @property
     def n_frames(self) -> int:
@@ -133,6 +157,11 @@ class Video:
         """Every frame, in order."""
         for index in range(self.n_frames):
             yield self.frame_at(index / self.fps)
+
+    def offsets(self) -> Iterator[np.ndarray]:
+        """Each frame's vertex positions minus the neutral ones, in source pixels."""
+        for index in range(self.n_frames):
+            yield self.pose_at(index / self.fps) - self.face.mask.vertices_px
 
     def save(self, path: str | os.PathLike[str], progress: bool = False) -> Path:
         """Write an MP4 with H.264 video and AAC audio (atomically)."""
@@ -219,17 +248,87 @@ def pad_speech(speech: Speech, lead_s: float = 0.25, tail_s: float = 0.35) -> Sp
     return Speech(audio, speech.sample_rate, speech.items, spans, speech.voice)
 
 
-def animate(speech: Speech, rules: TimingRules = TimingRules()) -> Timeline:
-    """Speech to mouth key frames, by the paper's viseme and timing rules."""
+def animate(speech: Speech, settings: Settings = Settings(), seed: int = 0) -> Timeline:
+    """Speech to a full timeline: mouth key frames by the paper's viseme and timing rules,
+    plus blinks, the head pose curve, perturbation and the emotion held under the speech."""
     shapes = [viseme(item.initial, item.final) if isinstance(item, Syllable) else () for item in speech.items]
-    return build_timeline(speech.items, speech.spans_s, shapes, speech.duration_s, rules)
+    timeline = build_timeline(speech.items, speech.spans_s, shapes, speech.duration_s, settings.timing)
+    timeline = add_life(timeline, settings.life, seed)
+    emotions = ()
+    if settings.emotion is not None:
+        name, strength = settings.emotion
+        # Held for the whole video: it ends after the video does, so it never fades out.
+        emotions = (EmotionSegment(0.0, speech.duration_s + 1.0, name, strength),)
+    return dataclasses.replace(timeline, emotions=emotions, ease=settings.ease)
 
 
-def renderer(face: Face, timeline: Timeline, settings: Settings = Settings(), seed: int = 0
-             ) -> Callable[[float], np.ndarray]:
+@dataclass(frozen=True, eq=False)
+class Poser:
+    """What :func:`pose_at` needs to know about a face, computed once."""
+
+    face: Face
+    pool: ExpressionPool
+    lip_pairs: np.ndarray
+    moving: np.ndarray
+    centre_px: np.ndarray
+    radius_px: float
+    closure_px: np.ndarray
+
+    @classmethod
+    def for_face(cls, face: Face) -> Poser:
+        generic = load_talk_mask()
+        pool = load_expressions()
+        upper, lower = generic.groups["inner_lip_upper"], generic.groups["inner_lip_lower"]
+        moving = generic.roles == "face"
+        oval = face.mask.vertices_px[list(generic.groups["face_oval"])]
+        return cls(face, pool, np.array(list(zip(upper, lower, strict=True))), moving, oval.mean(axis=0),
+                   float(np.ptp(oval[:, 0])) / 2 or 1.0, _closure(face.mask.vertices_px, generic.groups))
+
+
+def _closure(vertices: np.ndarray, groups: dict[str, tuple[int, ...]]) -> np.ndarray:
+    """Offsets (pixels) that close a mouth the source shows open, such as a smile with teeth.
+
+    The mouth shapes are offsets from a closed mouth. On a face whose picture
+    has parted lips, each shape is applied on top of this closure, so the lips
+    still meet for b p m; at rest the picture is shown as it is.
+    """
+    closure = np.zeros_like(vertices)
+    for name, outer in (("inner_lip_upper", "outer_lip_upper"), ("inner_lip_lower", "outer_lip_lower")):
+        partner = "inner_lip_lower" if name == "inner_lip_upper" else "inner_lip_upper"
+        for index, (own, other) in enumerate(zip(groups[name], groups[partner], strict=True)):
+            closure[own] = (vertices[other] - vertices[own]) / 2
+            # The outer lip follows most of the way, so the lip keeps most of its thickness.
+            closure[groups[outer][index]] = 0.7 * closure[own]
+    return closure
+
+
+def pose_at(poser: Poser, timeline: Timeline, time_s: float) -> np.ndarray:
+    """Every mask vertex, in image pixels, at ``time_s``: a pure function of the timeline.
+
+    The mouth key frames, the blink and the emotions blend as expression
+    offsets (paper §2.1-§2.2); head motion and perturbation then move the
+    face inside its fixed guard ring (§5.3, §5.5).
+    """
+    weights = mouth_weights(timeline, time_s)
+    blink = blink_weight(timeline.blinks_s, time_s)
+    if blink > 0:
+        weights["blink"] = blink
+    held = emotion_weights(timeline.emotions, time_s)
+    weights.update(held)
+    offsets = blend_offsets(poser.pool, weights, poser.lip_pairs, _LIP_CLOSING, frozenset(held))
+    vertices = expression_to_image(poser.face.mask, offsets)
+    speaking = sum(w for name, w in weights.items() if name in _MOUTH_SHAPES and name != "rest")
+    if speaking:
+        vertices = vertices + min(speaking, 1.0) * poser.closure_px
+    vertices = move_head(vertices, poser.moving, poser.centre_px, poser.radius_px, head_at(timeline.head, time_s))
+    return perturb(vertices, poser.moving, poser.centre_px, poser.radius_px, time_s, timeline.jitter_px,
+                   timeline.seed)
+
+
+def renderer(face: Face, timeline: Timeline, settings: Settings = Settings()) -> Callable[[float], np.ndarray]:
     """``frame_at(time_s)`` for one face and one timeline."""
     generic = load_talk_mask()
-    pool = load_expressions()
+    poser = Poser.for_face(face)
     height, width = face.image.shape[:2]
     scale = 1.0
     long_side = max(width, height)
@@ -247,13 +346,9 @@ def renderer(face: Face, timeline: Timeline, settings: Settings = Settings(), se
     upper_middle = generic.groups["inner_lip_upper"][len(generic.groups["inner_lip_upper"]) // 2]
     # A source whose mouth is already open (a smile with teeth) keeps its own interior.
     source_open = neutral_gap > 0.0
-    life = Life(settings.life, generic, seed=seed, duration_s=timeline.duration_s)
 
     def frame_at(time_s: float) -> np.ndarray:
-        weights = mouth_weights(timeline, time_s)
-        weights.update(life.expressions(time_s))
-        vertices = expression_to_image(face.mask, blend_offsets(pool, weights))
-        vertices = life.move(time_s, vertices)
+        vertices = pose_at(poser, timeline, time_s)
         # Pixel centres are at integer coordinates, so scaling maps (v + 0.5) to (v + 0.5) * scale.
         output_vertices = (vertices + 0.5) * scale_xy - 0.5
         frame = warper.warp(output_vertices)
@@ -309,8 +404,59 @@ def say(image: str | os.PathLike[str] | np.ndarray | Face, text: str, settings: 
         pixels, name = read_face(image)
         face = fit_face(pixels, name)
     speech = pad_speech(speak(text, settings.voice, settings.rate))
-    timeline = animate(speech, settings.timing)
-    return Video(speech, timeline, settings.fps, renderer(face, timeline, settings, seed))
+    timeline = animate(speech, settings, seed)
+    return video_of(face, speech, timeline, settings)
+
+
+def video_of(face: Face, speech: Speech, timeline: Timeline, settings: Settings = Settings()) -> Video:
+    """Put a face, its speech and its timeline together into a :class:`Video`."""
+    poser = Poser.for_face(face)
+    return Video(speech, timeline, settings.fps, renderer(face, timeline, settings),
+                 functools.partial(pose_at, poser, timeline), face)
+
+
+def replay(face: Face, timeline: Timeline, settings: Settings = Settings()) -> Video:
+    """Re-render a saved timeline without a voice: the video has a silent sound track."""
+    rate = 22050
+    silence = Speech(np.zeros(round(timeline.duration_s * rate), np.float32), rate, (), (), "none")
+    return video_of(face, silence, timeline, settings)
+
+
+def load_timeline(path: str | os.PathLike[str]) -> Timeline:
+    """Read a timeline written with ``--timeline``.
+
+    Raises
+    ------
+    TimelineFileError
+        If the file is missing, not JSON, of another version, or malformed.
+    """
+    try:
+        raw = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise TimelineFileError(f"timeline {str(path)!r} does not exist; write one with 'imagetalk say ... "
+                                "--timeline OUT.json'") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise TimelineFileError(f"timeline {str(path)!r} is not valid JSON ({error}); write it again with "
+                                "--timeline") from None
+    return timeline_from_json(raw, known_shapes=load_expressions().names)
+
+
+def write_exports(video: Video, timeline_path: str | None = None, visemes_path: str | None = None,
+                  params_path: str | None = None) -> None:
+    """Write the timeline JSON, Rhubarb viseme TSV and parameter stream that were asked for (atomically)."""
+    if timeline_path:
+        text = json.dumps(timeline_to_json(video.timeline), ensure_ascii=False, indent=1) + "\n"
+        with atomic_path(timeline_path) as temp:
+            temp.write_text(text, encoding="utf-8")
+    if visemes_path:
+        with atomic_path(visemes_path) as temp:
+            temp.write_text(visemes_tsv(video.timeline), encoding="utf-8")
+    if params_path:
+        with atomic_path(params_path) as temp:
+            if str(params_path).endswith(".json"):
+                temp.write_text(json.dumps(params_json(video.offsets(), video.fps)), encoding="utf-8")
+            else:
+                temp.write_bytes(encode_params(video.offsets(), video.fps))
 
 
 def items_json(text: str) -> list[dict[str, object]]:
@@ -327,14 +473,8 @@ def items_json(text: str) -> list[dict[str, object]]:
 
 
 def timeline_json(timeline: Timeline) -> dict[str, object]:
-    """A timeline as a JSON-ready dictionary: ``duration`` and ``syllables`` (times in seconds)."""
-    return {
-        "duration": round(timeline.duration_s, 4),
-        "syllables": [{"text": s.text, "spoken": s.spoken, "start": round(s.start_s, 4),
-                       "end": round(s.end_s, 4), "shapes": list(s.shapes)} for s in timeline.syllables],
-        "keys": [{"time": round(k.time_s, 4), "shape": k.shape, "weight": round(k.weight, 4)}
-                 for k in timeline.keys],
-    }
+    """A timeline as a JSON-ready dictionary: ``duration`` and ``syllables`` (times in seconds), and the rest."""
+    return timeline_to_json(timeline)
 
 
 def save_mask(face: Face, path: str | os.PathLike[str]) -> None:

@@ -24,6 +24,8 @@ __all__ = [
     "Speech",
     "MouthKey",
     "TimedSyllable",
+    "HeadKey",
+    "EmotionSegment",
     "Timeline",
     "FaceLandmarks",
     "TalkMask",
@@ -165,8 +167,47 @@ class TimedSyllable:
 
 
 @dataclass(frozen=True)
+class HeadKey:
+    """A sample of the head pose curve (paper §5.3).
+
+    Attributes
+    ----------
+    time_s : float
+        When.
+    yaw, pitch, roll : float
+        Turn left-right, nod up-down and tilt, each in [-1, 1] times the motion
+        strength; the renderer turns them into a few pixels of motion.
+    """
+
+    time_s: float
+    yaw: float
+    pitch: float
+    roll: float
+
+
+@dataclass(frozen=True)
+class EmotionSegment:
+    """An expression held under the speech from ``start_s`` to ``end_s``.
+
+    Attributes
+    ----------
+    start_s, end_s : float
+        The span; the expression fades in and out at its ends.
+    name : str
+        An emotion in the expression pool (``"happy"``, ``"sad"`` ...).
+    strength : float
+        How strongly, in [0, 1].
+    """
+
+    start_s: float
+    end_s: float
+    name: str
+    strength: float = 1.0
+
+
+@dataclass(frozen=True)
 class Timeline:
-    """Mouth key frames over time, from which every frame is interpolated.
+    """Everything that moves the face over time; each frame is a pure function of it.
 
     Attributes
     ----------
@@ -176,11 +217,29 @@ class Timeline:
         Sorted by ``time_s``; linear interpolation between neighbours (paper §2.2).
     syllables : tuple of TimedSyllable
         What was said when, for export and inspection.
+    blinks_s : tuple of float
+        Start time of every blink (paper §5.4).
+    head : tuple of HeadKey
+        The head pose curve, sampled evenly; interpolated linearly (paper §5.3).
+    emotions : tuple of EmotionSegment
+        Expressions held under the speech.
+    jitter_px : float
+        Amplitude of the smooth perturbation of the control vertices (paper §5.5).
+    seed : int
+        Seed of the perturbation's pattern.
+    ease : bool
+        Ease in and out between key frames instead of the paper's linear morph.
     """
 
     duration_s: float
     keys: tuple[MouthKey, ...]
     syllables: tuple[TimedSyllable, ...] = ()
+    blinks_s: tuple[float, ...] = ()
+    head: tuple[HeadKey, ...] = ()
+    emotions: tuple[EmotionSegment, ...] = ()
+    jitter_px: float = 0.0
+    seed: int = 0
+    ease: bool = False
 
 
 # --------------------------------------------------------------------------- face

@@ -13,7 +13,12 @@ import numpy as np
 
 from imagetalk.types import ExpressionPool, Timeline
 
-__all__ = ["mouth_weights", "blend_offsets"]
+__all__ = ["mouth_weights", "blend_offsets", "ease"]
+
+
+def ease(fraction: float) -> float:
+    """Smoothstep: an optional ease in and out between key frames instead of the linear morph."""
+    return fraction * fraction * (3.0 - 2.0 * fraction)
 
 
 def mouth_weights(timeline: Timeline, time_s: float) -> dict[str, float]:
@@ -50,6 +55,8 @@ def mouth_weights(timeline: Timeline, time_s: float) -> dict[str, float]:
     key_a, key_b = keys[after - 1], keys[after]
     span = key_b.time_s - key_a.time_s
     beta = (time_s - key_a.time_s) / span if span > 0 else 1.0
+    if timeline.ease:
+        beta = ease(beta)
     alpha = 1.0 - beta
     weights: dict[str, float] = {}
     for shape, weight in ((key_a.shape, alpha * key_a.weight), (key_b.shape, beta * key_b.weight)):
@@ -58,7 +65,9 @@ def mouth_weights(timeline: Timeline, time_s: float) -> dict[str, float]:
     return weights or {"rest": 1.0}
 
 
-def blend_offsets(pool: ExpressionPool, weights: dict[str, float]) -> np.ndarray:
+def blend_offsets(pool: ExpressionPool, weights: dict[str, float],
+                  lip_pairs: np.ndarray | None = None, closing: frozenset[str] = frozenset(),
+                  held: frozenset[str] = frozenset()) -> np.ndarray:
     """The weighted sum of expression offsets, in mask coordinates.
 
     Parameters
@@ -67,6 +76,14 @@ def blend_offsets(pool: ExpressionPool, weights: dict[str, float]) -> np.ndarray
         Per-vertex offsets of each expression.
     weights : dict of str to float
         Expression name to weight; names missing from the pool are an error.
+    lip_pairs : (P, 2) int array, optional
+        Upper and lower inner-lip vertices that meet when the lips close.
+    closing : frozenset of str
+        Mouth shapes that close the lips (b p m f).
+    held : frozenset of str
+        Expressions held under the speech (emotions). While a closing shape is
+        shown they may move the lips but not part them, so the lips still
+        close for b p m while smiling or gaping in horror.
 
     Returns
     -------
@@ -75,7 +92,19 @@ def blend_offsets(pool: ExpressionPool, weights: dict[str, float]) -> np.ndarray
     """
     first = next(iter(pool.offsets.values()))
     total = np.zeros_like(first, dtype=np.float64)
+    others = np.zeros_like(total)
+    closed = min(1.0, sum(weights.get(name, 0.0) for name in closing))
     for name, weight in weights.items():
-        if weight:
+        if not weight:
+            continue
+        if closed and lip_pairs is not None and name in held:
+            others += weight * pool.offsets[name]
+        else:
             total += weight * pool.offsets[name]
-    return total
+    if closed and lip_pairs is not None:
+        # Keep what the other expressions do to both lips together; fade out what parts them.
+        upper, lower = lip_pairs[:, 0], lip_pairs[:, 1]
+        together = (others[upper] + others[lower]) / 2
+        others[upper] = together + (others[upper] - together) * (1 - closed)
+        others[lower] = together + (others[lower] - together) * (1 - closed)
+    return total + others

@@ -1,0 +1,193 @@
+"""The timeline as data: JSON in and out, Rhubarb-style viseme TSV, and a compact parameter stream.
+
+The parameter stream is the paper's very-low-bit-rate model-based coding
+(§1.1.3): instead of pixels, send how far each mask vertex has moved, frame
+by frame. A receiver with the image and its mask redraws the face.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+import zlib
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import numpy as np
+
+from imagetalk.errors import TimelineFileError
+from imagetalk.types import EmotionSegment, HeadKey, MouthKey, TimedSyllable, Timeline
+
+__all__ = ["TIMELINE_FORMAT", "TIMELINE_VERSION", "timeline_to_json", "timeline_from_json", "visemes_tsv",
+           "RHUBARB_SHAPES", "encode_params", "decode_params", "params_json"]
+
+TIMELINE_FORMAT = "imagetalk.timeline"
+TIMELINE_VERSION = 1
+
+#: Our mouth shapes as Rhubarb Lip Sync's mouth letters, for 2D animators' own characters.
+RHUBARB_SHAPES: Mapping[str, str] = {
+    "rest": "X",  # idle
+    "closed": "A",  # closed mouth: M, B, P
+    "teeth": "B",  # slightly open, clenched teeth: most consonants
+    "teeth_forward": "B",
+    "spread": "B",  # "ee" is drawn with clenched teeth in Rhubarb's set
+    "mid": "C",  # open: EH, AE
+    "open": "D",  # wide open: AA
+    "round": "E",  # slightly rounded: AO, ER
+    "round_close": "F",  # puckered: UW, OW, W
+    "lip_teeth": "G",  # upper teeth on the lower lip: F, V
+}
+
+_PARAMS_MAGIC = b"ITPS"  # Image Talk parameter stream
+_PARAMS_STEP_PX = 0.125  # quantization step of vertex offsets
+
+
+def _r(value: float) -> float:
+    return round(float(value), 4)
+
+
+def timeline_to_json(timeline: Timeline) -> dict[str, Any]:
+    """The whole timeline as a JSON-ready dictionary, times in seconds.
+
+    ``duration`` and ``syllables`` (``text, spoken, start, end, shapes``) come
+    first; the rest lets :func:`timeline_from_json` rebuild it exactly.
+    """
+    return {
+        "format": TIMELINE_FORMAT,
+        "version": TIMELINE_VERSION,
+        "duration": _r(timeline.duration_s),
+        "syllables": [{"text": s.text, "spoken": s.spoken, "start": _r(s.start_s), "end": _r(s.end_s),
+                       "shapes": list(s.shapes)} for s in timeline.syllables],
+        "keys": [{"time": _r(k.time_s), "shape": k.shape, "weight": _r(k.weight)} for k in timeline.keys],
+        "blinks": [_r(t) for t in timeline.blinks_s],
+        "head": [[_r(h.time_s), _r(h.yaw), _r(h.pitch), _r(h.roll)] for h in timeline.head],
+        "emotions": [{"start": _r(e.start_s), "end": _r(e.end_s), "name": e.name, "strength": _r(e.strength)}
+                     for e in timeline.emotions],
+        "jitter_px": _r(timeline.jitter_px),
+        "seed": timeline.seed,
+        "ease": timeline.ease,
+    }
+
+
+def timeline_from_json(raw: Any, known_shapes: Iterable[str] = ()) -> Timeline:
+    """Rebuild a timeline written by :func:`timeline_to_json`.
+
+    Raises
+    ------
+    TimelineFileError
+        Naming the field that is missing, mistyped, not finite or unknown.
+    """
+    if not isinstance(raw, dict) or raw.get("format") != TIMELINE_FORMAT:
+        raise TimelineFileError("this is not an Image Talk timeline (no \"format\": \"imagetalk.timeline\"); "
+                                "write one with 'imagetalk say ... --timeline OUT.json'")
+    if raw.get("version") != TIMELINE_VERSION:
+        raise TimelineFileError(f"timeline version {raw.get('version')!r} is not readable here (this Image Talk "
+                                f"reads version {TIMELINE_VERSION}); write it again with --timeline")
+    known = set(known_shapes)
+    field = "duration"
+    try:
+        duration = _finite(raw["duration"], field)
+        field = "keys"
+        keys = tuple(MouthKey(_finite(k["time"], field), str(k["shape"]), _finite(k.get("weight", 1.0), field))
+                     for k in raw["keys"])
+        field = "syllables"
+        syllables = tuple(TimedSyllable(str(s["text"]), str(s["spoken"]), _finite(s["start"], field),
+                                        _finite(s["end"], field), tuple(map(str, s["shapes"])))
+                          for s in raw.get("syllables", []))
+        field = "blinks"
+        blinks = tuple(_finite(t, field) for t in raw.get("blinks", []))
+        field = "head"
+        head = tuple(HeadKey(*(_finite(v, field) for v in h)) for h in raw.get("head", []))
+        field = "emotions"
+        emotions = tuple(EmotionSegment(_finite(e["start"], field), _finite(e["end"], field), str(e["name"]),
+                                        _finite(e.get("strength", 1.0), field)) for e in raw.get("emotions", []))
+        field = "jitter_px"
+        jitter = _finite(raw.get("jitter_px", 0.0), field)
+        field = "seed"
+        seed = int(raw.get("seed", 0))
+    except (KeyError, TypeError, ValueError) as error:
+        raise TimelineFileError(f"timeline field {field!r} is missing or malformed ({error}); write the timeline "
+                                "again with --timeline") from None
+    times = [k.time_s for k in keys]
+    if times != sorted(times):
+        raise TimelineFileError("timeline field 'keys' is not in time order; sort the keys by \"time\"")
+    if known:
+        unknown = sorted({k.shape for k in keys} - known)
+        if unknown:
+            raise TimelineFileError(f"timeline field 'keys' names unknown shapes {', '.join(unknown)}; use "
+                                    f"{', '.join(sorted(known))}")
+    return Timeline(duration, keys, syllables, blinks, head, emotions, jitter, seed, bool(raw.get("ease", False)))
+
+
+def _finite(value: Any, field: str) -> float:
+    number = float(value)
+    if not math.isfinite(number):
+        raise ValueError(f"{value!r} in {field} is not a finite number")
+    return number
+
+
+def visemes_tsv(timeline: Timeline) -> str:
+    """Mouth shapes in Rhubarb Lip Sync's TSV form: one ``time<TAB>letter`` line per change.
+
+    A line is written when the dominant shape changes, at the time it takes
+    over, so 2D animators can swap drawn mouths (paper §1.2).
+    """
+    lines, previous = [], None
+    for index, key in enumerate(timeline.keys):
+        shape = key.shape if key.weight >= 0.5 else "rest"
+        letter = RHUBARB_SHAPES.get(shape, "X")
+        if letter == previous:
+            continue
+        # The new shape dominates from halfway between the previous key and this one.
+        earlier = timeline.keys[index - 1].time_s if index else key.time_s
+        lines.append(f"{(earlier + key.time_s) / 2:.2f}\t{letter}")
+        previous = letter
+    lines.append(f"{timeline.duration_s:.2f}\tX")
+    return "\n".join(lines) + "\n"
+
+
+def encode_params(offsets_px: Iterable[np.ndarray], fps: int) -> bytes:
+    """Per-frame vertex offsets, quantized to 1/8 px, delta-coded and compressed.
+
+    Parameters
+    ----------
+    offsets_px : iterable of (V, 2) float arrays
+        Each frame's vertex positions minus the neutral ones, in image pixels.
+    fps : int
+        Frames per second.
+
+    Returns
+    -------
+    bytes
+        ``ITPS`` magic, a JSON header length and header, then zlib-compressed
+        int16 frame-to-frame differences.
+    """
+    previous: np.ndarray | None = None
+    chunks = []
+    count = vertices = 0
+    for frame in offsets_px:
+        quantized = np.round(np.asarray(frame) / _PARAMS_STEP_PX).astype(np.int32)
+        delta = quantized if previous is None else quantized - previous
+        chunks.append(np.clip(delta, -32768, 32767).astype("<i2").tobytes())
+        previous, count, vertices = quantized, count + 1, len(quantized)
+    header = json.dumps({"fps": fps, "frames": count, "vertices": vertices, "step_px": _PARAMS_STEP_PX}).encode()
+    return _PARAMS_MAGIC + struct.pack("<I", len(header)) + header + zlib.compress(b"".join(chunks), 9)
+
+
+def decode_params(data: bytes) -> tuple[dict[str, Any], np.ndarray]:
+    """Read :func:`encode_params`' output back: the header and (frames, V, 2) offsets in pixels."""
+    if data[:4] != _PARAMS_MAGIC:
+        raise TimelineFileError("not an Image Talk parameter stream (no ITPS magic)")
+    (length,) = struct.unpack("<I", data[4:8])
+    header = json.loads(data[8:8 + length])
+    deltas = np.frombuffer(zlib.decompress(data[8 + length:]), dtype="<i2").astype(np.int32)
+    deltas = deltas.reshape(header["frames"], header["vertices"], 2)
+    return header, np.cumsum(deltas, axis=0) * header["step_px"]
+
+
+def params_json(offsets_px: Iterable[np.ndarray], fps: int) -> dict[str, Any]:
+    """The same stream as JSON: per frame, the quantized offsets as integers of 1/8 px."""
+    frames = [np.round(np.asarray(f) / _PARAMS_STEP_PX).astype(int).ravel().tolist() for f in offsets_px]
+    return {"fps": fps, "step_px": _PARAMS_STEP_PX, "vertices": len(frames[0]) // 2 if frames else 0,
+            "frames": frames}
