@@ -25,7 +25,7 @@ def face(astronaut):
 
 @pytest.fixture(scope="module")
 def smiling(face):
-    return imagetalk.say(face, "爸爸買麵包，媽媽不怕。", Settings(emotion=("happy", 1.0)), seed=2)
+    return imagetalk.say(face, "爸爸買麵包，媽媽不怕。", Settings(emotions=(("happy", 1.0),)), seed=2)
 
 
 def inner_gap(vertices):
@@ -116,3 +116,13 @@ def test_cli_exports_and_replays_a_timeline(tmp_path, astronaut_png, capsys):
                  str(tmp_path / "y.mp4")]) == 9
     assert "version 0" in capsys.readouterr().err
     assert not (tmp_path / "x.mp4").exists() and not (tmp_path / "y.mp4").exists()
+
+
+def test_an_emotion_per_sentence(face):
+    video = imagetalk.say(face, "我很高興。我很難過。", Settings(emotions=(("happy", 1.0), ("sad", 0.6))), seed=0)
+    first, second = video.timeline.emotions
+    assert (first.name, second.name, second.strength) == ("happy", "sad", 0.6)
+    boundary = first.end_s
+    assert second.start_s == boundary
+    sad_start = [s for s in video.timeline.syllables if s.text == "我"][1].start_s
+    assert video.timeline.syllables[0].start_s < boundary < sad_start

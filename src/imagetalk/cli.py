@@ -79,8 +79,9 @@ def _parser() -> argparse.ArgumentParser:
                              "(default 1, 0 keeps the head still)")
         command.add_argument("--jitter", type=float, default=1.0, metavar="PX", help="perturbation of the mask "
                              "in pixels (default 1, paper: 1-3)")
-        command.add_argument("--emotion", metavar="NAME[:STRENGTH]", help="hold an emotion under the speech: "
-                             "happy, sad, anger, horror or surprise, strength 0 to 1 (e.g. happy:0.6)")
+        command.add_argument("--emotion", metavar="NAME[:STRENGTH],...", help="hold an emotion under the speech: "
+                             "happy, sad, anger, horror or surprise, strength 0 to 1 (e.g. happy:0.6); a comma "
+                             "list gives one per sentence (happy,sad:0.5)")
         command.add_argument("--ease", action="store_true", help="ease in and out between mouth key frames "
                              "instead of the paper's linear morph")
         command.add_argument("--timeline", metavar="OUT.json", help="also write the whole timeline as JSON "
@@ -156,18 +157,18 @@ def _settings(args: argparse.Namespace):
         raise SettingsError(f"--head {args.head} is out of range; use 0 to 2")
     if not 0 <= args.jitter <= 5:
         raise SettingsError(f"--jitter {args.jitter} is out of range; use 0 to 5 pixels")
-    emotion = None
+    emotions: list[tuple[str, float]] = []
     if args.emotion:
         from imagetalk.animate.emotion import parse_emotion
 
         try:
-            emotion = parse_emotion(args.emotion)
+            emotions = [parse_emotion(spec) for spec in args.emotion.split(",")]
         except ValueError as error:
             raise SettingsError(f"--emotion: {error}") from None
     return Settings(fps=args.fps, size=args.size, voice=args.voice, rate=args.rate,
                     timing=TimingRules(coarticulation=args.coarticulation),
                     life=LifeSettings(blink=not args.no_blink, head=args.head, jitter_px=args.jitter),
-                    emotion=emotion, ease=args.ease)
+                    emotions=tuple(emotions), ease=args.ease)
 
 
 def _check_output(path: str, *inputs: str | None) -> None:

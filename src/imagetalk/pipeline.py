@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 import json
 import os
 from collections.abc import Callable, Iterator
@@ -46,7 +47,7 @@ from imagetalk.render.overlay import draw_mesh
 from imagetalk.render.warp import MeshWarper
 from imagetalk.speech.espeak import EspeakVoice
 from imagetalk.text.syllables import to_items
-from imagetalk.types import EmotionSegment, ExpressionPool, FittedMask, Speech, Syllable, Timeline
+from imagetalk.types import EmotionSegment, ExpressionPool, FittedMask, Pause, Speech, Syllable, Timeline
 
 __all__ = ["Settings", "Face", "Video", "VOICES", "read_face", "fit_face", "speak", "pad_speech", "animate",
            "Poser", "pose_at", "renderer", "say", "video_of", "replay", "load_timeline",
@@ -58,6 +59,7 @@ _MAX_DEFAULT_SIDE = 1920
 #: Mouth shapes that close the lips: emotions may not part the lips while these are shown.
 _LIP_CLOSING = frozenset({"closed", "lip_teeth"})
 _MOUTH_SHAPES = frozenset(SHAPES)
+_SENTENCE_ENDS = "。！？!?.…\n"
 _VIDEO_SCAN_S = 10.0
 
 
@@ -79,8 +81,9 @@ class Settings:
         The paper's b and c, and the coarticulation method.
     life : LifeSettings
         Blinking, head motion and perturbation.
-    emotion : (str, float) or None
-        An emotion and its strength held under the whole speech.
+    emotions : tuple of (str, float)
+        Emotions and strengths held under the speech, one per sentence; the
+        last one holds for the rest. Empty for none.
     ease : bool
         Ease in and out between key frames instead of the paper's linear morph.
     """
@@ -91,12 +94,13 @@ class Settings:
     rate: float = 1.0
     timing: TimingRules = field(default_factory=TimingRules)
     life: LifeSettings = field(default_factory=LifeSettings)
-    emotion: tuple[str, float] | None = None
+    emotions: tuple[tuple[str, float], ...] = ()
     ease: bool = False
 
     def __post_init__(self) -> None:
-        if self.emotion is not None and self.emotion[0] not in EMOTIONS:
-            raise SettingsError(f"unknown emotion {self.emotion[0]!r}; use one of {', '.join(EMOTIONS)}")
+        for name, _strength in self.emotions:
+            if name not in EMOTIONS:
+                raise SettingsError(f"unknown emotion {name!r}; use one of {', '.join(EMOTIONS)}")
         if not 1 <= self.fps <= 120:
             raise SettingsError(f"--fps {self.fps} is out of range; use 1 to 120 (30 is usual)")
         if self.size is not None and not 32 <= self.size <= 4096:
@@ -254,12 +258,25 @@ def animate(speech: Speech, settings: Settings = Settings(), seed: int = 0) -> T
     shapes = [viseme(item.initial, item.final) if isinstance(item, Syllable) else () for item in speech.items]
     timeline = build_timeline(speech.items, speech.spans_s, shapes, speech.duration_s, settings.timing)
     timeline = add_life(timeline, settings.life, seed)
-    emotions = ()
-    if settings.emotion is not None:
-        name, strength = settings.emotion
-        # Held for the whole video: it ends after the video does, so it never fades out.
-        emotions = (EmotionSegment(0.0, speech.duration_s + 1.0, name, strength),)
+    emotions = _sentence_emotions(speech, settings.emotions)
     return dataclasses.replace(timeline, emotions=emotions, ease=settings.ease)
+
+
+def _sentence_emotions(speech: Speech, emotions: tuple[tuple[str, float], ...]) -> tuple[EmotionSegment, ...]:
+    """One emotion per sentence, in order; the last one holds for the remaining sentences.
+
+    Sentences end at full stops, question and exclamation marks, ellipses and
+    line breaks. The first segment starts, and the last ends, beyond the
+    video, so a single emotion never fades at its ends.
+    """
+    if not emotions:
+        return ()
+    # The next emotion starts in the middle of the pause, so it has faded in when the next sentence begins.
+    ends = [(start + end) / 2 for item, (start, end) in zip(speech.items, speech.spans_s, strict=True)
+            if isinstance(item, Pause) and any(mark in item.text for mark in _SENTENCE_ENDS)]
+    bounds = [-1.0, *ends[: len(emotions) - 1], speech.duration_s + 1.0]
+    return tuple(EmotionSegment(start, end, name, strength)
+                 for (start, end), (name, strength) in zip(itertools.pairwise(bounds), emotions, strict=False))
 
 
 @dataclass(frozen=True, eq=False)
