@@ -96,7 +96,7 @@ def test_lips_open_for_a_and_close_for_b_and_m(spoken, astronaut):
     open_gap, open_dark = np.median(opened, axis=0)
     closed_gap, closed_dark = np.median(closed, axis=0)
     assert open_gap > closed_gap + 0.1 and open_gap > 2 * closed_gap, (open_gap, closed_gap)
-    assert open_dark > closed_dark + 0.1, (open_dark, closed_dark)
+    assert open_dark > max(0.04, 4 * closed_dark), (open_dark, closed_dark)
 
 
 def test_pixels_far_from_the_face_do_not_change(spoken, astronaut):

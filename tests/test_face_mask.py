@@ -142,9 +142,14 @@ def test_mask_file_round_trip(tmp_path, astronaut_fit):
     ("{not json", "not valid JSON"),
     ('{"format": "something"}', "not an Image Talk mask"),
     ('{"format": "imagetalk.fitted_mask", "version": 99}', "version 99"),
-    ('{"format": "imagetalk.fitted_mask", "version": 1}', "lacks or mangles"),
-    ('{"format": "imagetalk.fitted_mask", "version": 1, "base": [0, 0], "size": [1, 1], "vertices": [[0, 0]]}',
-     "has 1 vertices"),
+    ('{"format": "imagetalk.fitted_mask", "version": 1}', "version 1"),
+    ('{"format": "imagetalk.fitted_mask", "version": 2}', "lacks or mangles the field 'image_size'"),
+    ('{"format": "imagetalk.fitted_mask", "version": 2, "image_size": [100, 100], "base": [0, 0], '
+     '"size": [1, 1], "vertices": [[0, 0]]}', "has 1 vertices"),
+    ('{"format": "imagetalk.fitted_mask", "version": 2, "image_size": [100, 100], "base": [0, 0], '
+     '"size": [1, -1], "vertices": [[0, 0]]}', r"field 'size\[1\]'"),
+    ('{"format": "imagetalk.fitted_mask", "version": 2, "image_size": [100, 100], "base": [0, 0], '
+     '"size": [1, 1], "vertices": [[0, 0], [1, "x"]]}', r"field 'vertices\[1\]\[1\]'"),
 ])
 def test_broken_mask_files_are_named(tmp_path, content, message):
     path = tmp_path / "broken.json"
@@ -158,10 +163,10 @@ def test_mask_with_nan_or_folds_is_refused(tmp_path, astronaut_fit):
     save_fitted_mask(astronaut_fit, path)
     raw = json.loads(path.read_text())
     raw["vertices"][3][0] = float("nan")
-    path.write_text(json.dumps(raw))
+    path.write_text(json.dumps(raw))  # Python's json writes NaN, as some editors do
     with pytest.raises(MaskFileError, match="not finite"):
         load_fitted_mask(path, MASK, (512, 512))
-    raw["vertices"][3][0] = 0.5
+    raw["vertices"][3][0] = 250.0
     raw["vertices"] = raw["vertices"][::-1]  # scrambled vertex order folds triangles
     path.write_text(json.dumps(raw))
     with pytest.raises(MaskFileError, match="folds"):

@@ -31,7 +31,7 @@ def pauses(text: str) -> list[tuple[str, float]]:
 
 def test_ni_hao_fields():
     ni, hao = to_items("你好")
-    assert ni == Syllable("你", "ni3", "ni3", "n", "i", "ㄋㄧˇ", "你好")
+    assert ni == Syllable("你", "ni3", "ni2", "n", "i", "ㄋㄧˇ", "你好")
     assert (hao.text, hao.pinyin, hao.initial, hao.final, hao.zhuyin) == ("好", "hao3", "h", "ao", "ㄏㄠˇ")
 
 
@@ -75,8 +75,10 @@ def test_neutral_tone_de():
     assert wo.pinyin == "wo3"
 
 
-def test_spoken_equals_pinyin_for_now():
-    assert all(s.spoken == s.pinyin for s in syllables("我們一起去不去"))
+def test_spoken_follows_sandhi():
+    syls = syllables("我們一起去不去")
+    assert [s.pinyin for s in syls] == ["wo3", "men5", "yi1", "qi3", "qu4", "bu4", "qu4"]
+    assert [s.spoken for s in syls] == ["wo3", "men5", "yi4", "qi3", "qu4", "bu5", "qu4"]
 
 
 def test_yi_bu_keep_citation_tones():
@@ -86,15 +88,17 @@ def test_yi_bu_keep_citation_tones():
 
 def test_interjections_graceful():
     en, mu = syllables("嗯呣")
-    assert (en.pinyin, en.initial, en.final, en.zhuyin) == ("en1", "", "en", "ㄣ")
-    assert (mu.initial, mu.final) == ("m", "u")
+    assert (en.pinyin, en.initial, en.final, en.zhuyin) == ("n2", "", "n", "ㄋˊ")
+    assert (mu.pinyin, mu.initial, mu.final) == ("m2", "", "m")
     for s in syllables("呒嘸唔哼噷欸"):
-        assert s.pinyin[-1] in "12345" and s.pinyin[:-1].isascii()
+        assert s.pinyin[-1] in "12345"
         assert to_zhuyin(s.pinyin) == s.zhuyin
 
 
-def test_er_stays_separate():
-    assert readings("哪兒") == ["na3", "er2"]
+def test_erhua_joins_but_er_as_child_stays():
+    (nar,) = syllables("哪兒")
+    assert (nar.text, nar.pinyin, nar.final, nar.zhuyin) == ("哪兒", "nar3", "ar", "ㄋㄚˇㄦ")
+    assert readings("女兒") == ["nv3", "er2"]
 
 
 def test_sun_yat_sen_sentence():
@@ -159,6 +163,7 @@ def test_no_leading_or_trailing_pause_and_quotes_ignored():
 def test_latin_and_emoji_skipped_but_collected():
     assert readings("我😀愛abc你") == ["wo3", "ai4", "ni3"]
     assert skipped_characters("我😀愛abc你") == ("😀", "a", "b", "c")
+    assert readings("我愛ABC") == ["wo3", "ai4", "ei1", "bi4", "xi1"]
 
 
 @pytest.mark.parametrize("text", ["", "   ", "\n\t\u3000"])
@@ -167,7 +172,7 @@ def test_empty_text(text):
         to_items(text)
 
 
-@pytest.mark.parametrize("text", ["，。！？……", "hello world", "😀😀", "「」"])
+@pytest.mark.parametrize("text", ["，。！？……", "hello world", "😀😀", "「」", "\U00020002"])
 def test_nothing_speakable(text):
     with pytest.raises(TextInputError, match="nothing speakable"):
         to_items(text)
@@ -182,10 +187,10 @@ def test_nothing_speakable(text):
         ("0", "", "零"), ("7", "", "七"), ("10", "", "十"), ("15", "", "十五"), ("20", "", "二十"),
         ("110", "", "一百一十"), ("123", "", "一百二十三"), ("101", "", "一百零一"),
         ("1001", "", "一千零一"), ("1010", "", "一千零一十"), ("10000", "", "一萬"),
-        ("100010", "", "十萬零一十"), ("20305", "", "二萬零三百零五"),
+        ("100010", "", "十萬零一十"), ("20305", "", "兩萬零三百零五"),
         ("100000000", "", "一億"), ("100,000,001", "", "一億零一"), ("1,000", "", "一千"),
         ("3.14", "", "三點一四"), ("3.5", "", "三點五"), ("0.05", "", "零點零五"),
-        ("50%", "", "百分之五十"), ("2024", "年", "二零二四"), ("2024", "", "二千零二十四"),
+        ("50%", "", "百分之五十"), ("2024", "年", "二零二四"), ("2024", "", "兩千零二十四"),
         ("0912345678", "", "零九一二三四五六七八"), ("13812345678", "", "一三八一二三四五六七八"),
         ("1500000", "", "一百五十萬"),
     ],
@@ -204,8 +209,9 @@ def test_numbers_in_text():
 
 
 def test_full_width_nfkc():
-    assert [s.text for s in syllables("ＡＢ１２")] == ["十", "二"]
-    assert skipped_characters("ＡＢ１２") == ("Ａ", "Ｂ")
+    assert [s.text for s in syllables("ab１２")] == ["十", "二"]
+    assert [s.pinyin for s in syllables("ＡＢ")] == ["ei1", "bi4"]
+    assert skipped_characters("ａｂ１２") == ("ａ", "ｂ")
     assert readings("３．５") == ["san1", "dian3", "wu3"]
     assert pauses("你！好？") == [("！", 0.5)]
 
@@ -299,8 +305,9 @@ def test_decode_invalid_bytes_names_offset():
 # ----------------------------------------------------------------------------- CPP benchmark
 
 
+@pytest.mark.slow
 def test_cpp_polyphone_benchmark():
-    """Reading of the one polyphonic target character per sentence, CPP test split."""
+    """Reading of the one polyphonic target character per sentence, CPP test split (full run)."""
     sent_path, label_path = CPP_DIR / "test.sent", CPP_DIR / "test.lb"
     if not (sent_path.is_file() and label_path.is_file()):
         pytest.skip(f"CPP benchmark not found in {CPP_DIR}")
@@ -317,4 +324,4 @@ def test_cpp_polyphone_benchmark():
         correct += bool(got) and got[0] == gold
     accuracy = correct / len(sentences)
     print(f"\nCPP polyphone accuracy: {accuracy:.4f} ({correct}/{len(sentences)})")
-    assert accuracy >= 0.85
+    assert accuracy >= 0.95

@@ -62,9 +62,12 @@ GUARD_SCALE = (1.9, 1.7)  # the ring's size relative to the face oval, x and y
 # --- mouth shapes: articulatory parameters -----------------------------------------------------
 # jaw: chin and lower lip drop (face heights); raise: upper lip lift (face heights);
 # width: lip width change (fraction); round: rounding (0..1); press: lips pressed (0..1);
-# tuck: lower lip lifted toward the upper teeth (face heights), for f.
+# tuck: lower lip lifted toward the upper teeth (face heights), for f;
+# corner: mouth corners raised (face heights; negative lowers them), for emotions.
 SHAPE_PARAMETERS: dict[str, dict[str, float]] = {
     "rest": {},
+    # Coarticulation target (paper §4.2): jaw relaxed, lips just apart.
+    "semi_neutral": {"jaw": 0.014, "raise": 0.003},
     "closed": {"press": 1.0},
     "lip_teeth": {"jaw": 0.012, "raise": 0.014, "tuck": 0.012},
     "teeth": {"jaw": 0.022, "raise": 0.005, "width": 0.04},
@@ -72,9 +75,57 @@ SHAPE_PARAMETERS: dict[str, dict[str, float]] = {
     "open": {"jaw": 0.10, "raise": 0.012, "width": 0.02},
     "mid": {"jaw": 0.052, "raise": 0.008, "width": 0.05},
     "spread": {"jaw": 0.026, "raise": 0.007, "width": 0.15},
-    "round": {"jaw": 0.055, "raise": 0.008, "width": -0.22, "round": 0.6},
-    "round_close": {"jaw": 0.032, "raise": 0.004, "width": -0.30, "round": 1.0},
+    # Rounding pushes the lips forward; in a frontal picture that shows mostly as a narrower
+    # mouth, so the width changes stay moderate (stronger ones looked like a pout).
+    "round": {"jaw": 0.05, "raise": 0.008, "width": -0.15, "round": 0.45},
+    "round_close": {"jaw": 0.028, "raise": 0.004, "width": -0.2, "round": 0.65},
 }
+
+
+# --- emotions (paper §2.1: horror, happy, sad, anger; plus surprise) ------------------------------
+# Each is a mouth part (the SHAPE_PARAMETERS keys above) and a face part:
+# brow: both brows raised (face heights; negative lowers); brow_inner: the inner ends raised
+# in addition; squeeze: inner ends pulled toward the midline (fraction of their distance);
+# lid_upper / lid_lower: upper lids raised / lower lids raised, as fractions of the eye's opening;
+# cheek: cheeks raised (face heights).
+# A lid may narrow the eye by at most 0.06 of its opening in total, because the blink closes
+# the eye to 0.08 of it and every emotion must mix with the blink without turning a lid over.
+EMOTION_PARAMETERS: dict[str, dict[str, float]] = {
+    "happy": {"corner": 0.022, "width": 0.05, "raise": 0.004, "cheek": 0.018, "lid_lower": 0.05,
+              "brow": 0.004},
+    "sad": {"corner": -0.032, "width": -0.04, "tuck": -0.004, "brow": -0.004, "brow_inner": 0.03,
+            "squeeze": 0.06, "lid_upper": -0.05},
+    "anger": {"corner": -0.015, "width": -0.06, "press": 1.0, "brow": -0.011, "brow_inner": -0.012,
+              "squeeze": 0.12, "lid_upper": -0.03, "lid_lower": 0.03},
+    "horror": {"jaw": 0.03, "raise": 0.01, "width": 0.10, "corner": -0.012, "brow": 0.022,
+               "brow_inner": 0.016, "squeeze": 0.05, "lid_upper": 0.35, "lid_lower": -0.05},
+    "surprise": {"jaw": 0.065, "raise": 0.01, "width": -0.04, "brow": 0.04,
+                 "lid_upper": 0.35, "lid_lower": -0.05},
+}
+_FACE_KEYS = ("brow", "brow_inner", "squeeze", "lid_upper", "lid_lower", "cheek")
+
+# --- labels (paper §3.2): key frames grouped into classes the viseme script addresses -----------
+CLASSES: dict[str, list[str]] = {
+    "neutral": ["rest"],
+    "semi_neutral": ["semi_neutral"],
+    "b": ["closed"],  # b p m: lips pressed before the sound
+    "f": ["lip_teeth"],
+    "d": ["teeth"],  # d t n l g k h z c s and final -n
+    "zh": ["teeth_forward"],  # zh ch sh r j q x
+    "a": ["open"],
+    "e": ["mid"],
+    "i": ["spread"],
+    "o": ["round"],
+    "u": ["round_close"],
+    "v": ["round_close"],
+    "mouth": ["rest", "semi_neutral", "closed", "lip_teeth", "teeth", "teeth_forward", "open", "mid", "spread",
+              "round", "round_close"],
+    "eyes": ["blink"],
+    "emotion": list(EMOTION_PARAMETERS),
+}
+# The reference face smiles; its mouth corners are lowered by this much (face heights)
+# so that the generic mask, which box and point fits use as it is, is a neutral mouth.
+DESMILE = 0.022
 
 
 def reference_landmarks() -> np.ndarray:
@@ -136,6 +187,20 @@ def build() -> None:
     index = {lm: i for i, lm in enumerate(order)}
     groups = {name: [index[i] for i in ids] for name, ids in GROUPS.items()}
     groups["guard"] = list(range(len(order), len(vertices)))
+    # Groups the editor and the animation address as a whole.
+    groups["mouth_corners"] = [index[61], index[291]]
+    groups["inner_mouth_corners"] = [index[78], index[308]]
+    groups["lips"] = sorted({i for name in ("outer_lip_upper", "outer_lip_lower", "inner_lip_upper",
+                                            "inner_lip_lower") for i in groups[name]})
+    groups["right_eye"] = sorted(set(groups["right_eye_upper"] + groups["right_eye_lower"]))
+    groups["left_eye"] = sorted(set(groups["left_eye_upper"] + groups["left_eye_lower"]))
+    groups["eye_corners"] = [index[33], index[133], index[362], index[263]]
+    groups["brows"] = groups["right_brow"] + groups["left_brow"]
+    groups["face"] = list(range(len(order)))
+    # Neutralize the reference smile before the topology is made, so the mask is a rest mouth.
+    vertices = vertices + shape_offsets(vertices, groups, corner=-DESMILE)
+    low, size = vertices[groups["face"]].min(0), np.ptp(vertices[groups["face"]], axis=0)
+    vertices = (vertices - low) / size
 
     # Triangulate with the mouth and eyes held open, so no triangle crosses a lip or lid.
     opened = vertices.copy()
@@ -188,6 +253,11 @@ def build() -> None:
     expressions = {name: shape_offsets(vertices, groups, **params).round(6).tolist()
                    for name, params in SHAPE_PARAMETERS.items()}
     expressions["blink"] = blink_offsets(vertices, groups).round(6).tolist()
+    for name, params in EMOTION_PARAMETERS.items():
+        mouth = {k: v for k, v in params.items() if k not in _FACE_KEYS}
+        face_part = {k: v for k, v in params.items() if k in _FACE_KEYS}
+        offsets = shape_offsets(vertices, groups, **mouth) + face_offsets(vertices, groups, **face_part)
+        expressions[name] = offsets.round(6).tolist()
     pool = {
         "format": "imagetalk.expressions",
         "version": 1,
@@ -195,6 +265,8 @@ def build() -> None:
                       "coordinates, from articulatory parameters per mouth shape",
         "vertex_count": len(vertices),
         "parameters": SHAPE_PARAMETERS,
+        "emotion_parameters": EMOTION_PARAMETERS,
+        "classes": CLASSES,
         "expressions": expressions,
     }
     (DATA / "talk_mask.json").write_text(json.dumps(mask, indent=None) + "\n", encoding="utf-8")
@@ -204,7 +276,7 @@ def build() -> None:
 
 def shape_offsets(vertices: np.ndarray, groups: dict[str, list[int]], jaw: float = 0.0, raise_: float = 0.0,
                   width: float = 0.0, round: float = 0.0, press: float = 0.0, tuck: float = 0.0,
-                  **aliases: float) -> np.ndarray:
+                  corner: float = 0.0, **aliases: float) -> np.ndarray:
     """Offsets of every vertex for one mouth shape, in mask coordinates.
 
     The lips move by rule; the skin around them follows smoothly (a Gaussian
@@ -238,6 +310,9 @@ def shape_offsets(vertices: np.ndarray, groups: dict[str, list[int]], jaw: float
             dy += 0.4 * jaw * u**4  # near the corners the upper lip is pulled down with them
         else:  # a corner follows the jaw part way
             dy = 0.4 * jaw
+        # Raising the corners bends the whole mouth line: upper and lower lips together, so
+        # the lips keep their thickness and no lip triangle turns over.
+        dy -= corner * u * u
         offsets[i] = (dx, dy)
 
     # The jaw turns about the ears: the chin follows fully, the jaw line less toward the ears.
@@ -255,6 +330,45 @@ def shape_offsets(vertices: np.ndarray, groups: dict[str, list[int]], jaw: float
         offsets[i] += near * (weights[:, None] * offsets[lip_ids]).sum(0) / weights.sum()
         below = float(np.clip((vertices[i, 1] - centre[1]) / (chin_y - centre[1]), 0, 1))
         offsets[i, 1] += jaw * below * (1 - near)
+    return offsets
+
+
+def _eye_opening(vertices: np.ndarray, groups: dict[str, list[int]], side: str, i: int) -> float:
+    """Vertical distance between the upper and lower lid of one eye at vertex ``i``'s x."""
+    upper = sorted(groups[f"{side}_eye_upper"], key=lambda j: vertices[j, 0])
+    lower = sorted(groups[f"{side}_eye_lower"], key=lambda j: vertices[j, 0])
+    x = vertices[i, 0]
+    return float(np.interp(x, vertices[lower, 0], vertices[lower, 1])
+                 - np.interp(x, vertices[upper, 0], vertices[upper, 1]))
+
+
+def face_offsets(vertices: np.ndarray, groups: dict[str, list[int]], brow: float = 0.0, brow_inner: float = 0.0,
+                 squeeze: float = 0.0, lid_upper: float = 0.0, lid_lower: float = 0.0,
+                 cheek: float = 0.0) -> np.ndarray:
+    """Offsets of brows, lids, forehead and cheeks for an emotion, in mask coordinates."""
+    offsets = np.zeros_like(vertices)
+    midline = float(vertices[groups["face"]][:, 0].mean())
+    for side in ("right", "left"):
+        ids = groups[f"{side}_brow"]
+        distance = np.abs(vertices[ids, 0] - midline)
+        # 1 at the brow's inner end, 0 at its outer end.
+        inner = np.clip((distance.max() - distance) / np.ptp(distance), 0, 1)
+        offsets[ids, 1] -= brow + brow_inner * inner
+        offsets[ids, 0] -= squeeze * inner * (vertices[ids, 0] - midline)
+        for lid, amount, sign in ((f"{side}_eye_upper", lid_upper, -1), (f"{side}_eye_lower", lid_lower, -1)):
+            lid_ids = groups[lid]
+            xs = vertices[lid_ids, 0]
+            for i in lid_ids[1:-1]:  # the eye corners stay
+                u = (vertices[i, 0] - xs.min()) / np.ptp(xs) * 2 - 1
+                offsets[i, 1] += sign * amount * _eye_opening(vertices, groups, side, i) * (1 - u * u)
+    # The forehead skin follows the brows half way.
+    brows = groups["brows"]
+    for i in groups["forehead"]:
+        nearest = brows[int(np.argmin(np.abs(vertices[brows, 0] - vertices[i, 0])))]
+        offsets[i] += 0.5 * offsets[nearest]
+    # Cheeks rise most under the eyes and less toward the mouth.
+    for i in groups["cheeks"]:
+        offsets[i, 1] -= cheek * float(np.clip(1.2 - vertices[i, 1], 0.4, 1.0))
     return offsets
 
 

@@ -28,12 +28,13 @@ from imagetalk.animate.life import LifeSettings, add_life, blink_weight, head_at
 from imagetalk.animate.pose import blend_offsets, mouth_weights
 from imagetalk.animate.timing import TimingRules, build_timeline
 from imagetalk.animate.visemes import SHAPES, viseme
-from imagetalk.errors import FaceNotFoundError, ImageInputError, SettingsError, TimelineFileError, VoiceError
+from imagetalk.errors import FaceNotFoundError, ImageInputError, SettingsError, TimelineFileError
 from imagetalk.face.landmarks import find_faces
 from imagetalk.face.mask import (
     expression_to_image,
+    fit_image,
     fit_to_box,
-    fit_to_landmarks,
+    fit_to_points,
     load_expressions,
     load_fitted_mask,
     load_talk_mask,
@@ -45,16 +46,14 @@ from imagetalk.media.video import frame_count, write_mp4
 from imagetalk.render.mouth import fill_mouth, keep_source_interior, sample_mouth_colours
 from imagetalk.render.overlay import draw_mesh
 from imagetalk.render.warp import MeshWarper
-from imagetalk.speech.espeak import EspeakVoice
-from imagetalk.text.syllables import to_items
+from imagetalk.speech import DEFAULT_VOICE, VOICE_NAMES, get_voice
+from imagetalk.text.syllables import display_text, format_reading, to_items
 from imagetalk.types import EmotionSegment, ExpressionPool, FittedMask, Pause, Speech, Syllable, Timeline
 
-__all__ = ["Settings", "Face", "Video", "VOICES", "read_face", "fit_face", "speak", "pad_speech", "animate",
+__all__ = ["Settings", "Face", "Video", "read_face", "fit_face", "speak", "pad_speech", "animate",
            "Poser", "pose_at", "renderer", "say", "video_of", "replay", "load_timeline",
-           "write_exports", "items_json", "timeline_json", "save_mask", "save_preview"]
+           "write_exports", "items_json", "reading_line", "timeline_json", "save_mask", "save_preview"]
 
-#: Voices by name. Each makes a voice object with ``speak(items, rate) -> Speech``.
-VOICES: dict[str, Callable[[], object]] = {"espeak": EspeakVoice}
 _MAX_DEFAULT_SIDE = 1920
 #: Mouth shapes that close the lips: emotions may not part the lips while these are shown.
 _LIP_CLOSING = frozenset({"closed", "lip_teeth"})
@@ -74,7 +73,7 @@ class Settings:
     size : int or None
         Long side of the output in pixels; ``None`` keeps the image's size (at most 1920).
     voice : str
-        A name in :data:`VOICES`.
+        ``"neural"`` (natural, the default), ``"espeak"`` (fast) or ``"pool:DIR"``.
     rate : float
         Speaking rate, 1.0 is normal.
     timing : TimingRules
@@ -90,7 +89,7 @@ class Settings:
 
     fps: int = 30
     size: int | None = None
-    voice: str = "espeak"
+    voice: str = DEFAULT_VOICE
     rate: float = 1.0
     timing: TimingRules = field(default_factory=TimingRules)
     life: LifeSettings = field(default_factory=LifeSettings)
@@ -105,8 +104,8 @@ class Settings:
             raise SettingsError(f"--fps {self.fps} is out of range; use 1 to 120 (30 is usual)")
         if self.size is not None and not 32 <= self.size <= 4096:
             raise SettingsError(f"--size {self.size} is out of range; use 32 to 4096 pixels")
-        if self.voice not in VOICES:
-            raise SettingsError(f"unknown voice {self.voice!r}; use one of: {', '.join(VOICES)}")
+        if self.voice not in ("neural", "espeak") and not self.voice.startswith("pool:"):
+            raise SettingsError(f"unknown voice {self.voice!r}; use one of: {', '.join(VOICE_NAMES)}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -200,8 +199,24 @@ def read_face(path: str | os.PathLike[str], frame_time_s: float | None = None) -
 
 
 def fit_face(image: np.ndarray, name: str = "the image", mask_path: str | os.PathLike[str] | None = None,
-             box_px: tuple[float, float, float, float] | None = None, face_index: int = 0) -> Face:
-    """Fit the Talk Mask: from a saved mask file, a box, or face landmarks.
+             box_px: tuple[float, float, float, float] | None = None,
+             points: tuple[tuple[float, float], ...] | None = None, face_index: int = 0) -> Face:
+    """Fit the Talk Mask: from a saved mask file, a box, four points, or face landmarks.
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8 array
+        The picture, RGB.
+    name : str
+        How to name the picture in errors.
+    mask_path : path-like, optional
+        A mask saved by ``imagetalk fit``.
+    box_px : (x, y, w, h), optional
+        Place the generic mask in this box (the paper's global tool).
+    points : four (x, y) pairs, optional
+        The subject's right eye, left eye, right and left mouth corner, in pixels.
+    face_index : int
+        Which face, largest first, when landmarks are used.
 
     Raises
     ------
@@ -216,24 +231,25 @@ def fit_face(image: np.ndarray, name: str = "the image", mask_path: str | os.Pat
         return Face(image, load_fitted_mask(mask_path, generic, size))
     if box_px is not None:
         return Face(image, fit_to_box(generic, box_px, size))
-    faces = find_faces(image)
-    if not faces:
-        raise FaceNotFoundError(f"no face found in {name!r}; fit the mask by hand with --box X,Y,W,H or "
-                                "--mask MASK.json")
-    if face_index >= len(faces):
-        raise SettingsError(f"--face {face_index} asked for, but only {len(faces)} face(s) found in {name!r}; "
-                            f"use 0 to {len(faces) - 1}")
-    return Face(image, fit_to_landmarks(generic, faces[face_index], size))
+    if points is not None:
+        return Face(image, fit_to_points(generic, *points, size))
+    return Face(image, fit_image(generic, image, face_index, name))
 
 
-def speak(text: str, voice: str = "espeak", rate: float = 1.0) -> Speech:
-    """Chinese text to audio with the time span of every syllable."""
+@functools.lru_cache(maxsize=4)
+def _voice(name: str):
+    # Loading the neural voice takes a few tenths of a second: do it once per process.
+    return get_voice(name)
+
+
+def speak(text: str, voice: str = DEFAULT_VOICE, rate: float = 1.0) -> Speech:
+    """Chinese text to audio with the time span of every syllable.
+
+    The same syllables, with their tones after sandhi, drive the voice and
+    the lips, so the two can never disagree.
+    """
     items = to_items(text)
-    try:
-        make_voice = VOICES[voice]
-    except KeyError:
-        raise VoiceError(f"unknown voice {voice!r}; use one of: {', '.join(VOICES)}") from None
-    return make_voice().speak(items, rate=rate)
+    return _voice(voice).speak(items, rate=rate)
 
 
 def pad_speech(speech: Speech, lead_s: float = 0.25, tail_s: float = 0.35) -> Speech:
@@ -476,17 +492,27 @@ def write_exports(video: Video, timeline_path: str | None = None, visemes_path: 
                 temp.write_bytes(encode_params(video.offsets(), video.fps))
 
 
-def items_json(text: str) -> list[dict[str, object]]:
-    """The syllables and pauses of ``text`` as JSON-ready dictionaries (``imagetalk pinyin --json``)."""
+def items_json(text: str, script: str | None = None) -> list[dict[str, object]]:
+    """The syllables and pauses of ``text`` as JSON-ready dictionaries (``imagetalk pinyin --json``).
+
+    ``script`` (``"traditional"`` or ``"simplified"``) changes only how the text is shown.
+    """
     result: list[dict[str, object]] = []
     for item in to_items(text):
         if isinstance(item, Syllable):
-            result.append({"text": item.text, "pinyin": item.pinyin, "spoken": item.spoken,
+            result.append({"text": display_text(item.text, script), "pinyin": item.pinyin, "spoken": item.spoken,
                            "initial": item.initial, "final": item.final, "zhuyin": item.zhuyin,
                            "word": item.word})
         else:
             result.append({"pause": round(item.seconds, 3), "text": item.text})
     return result
+
+
+def reading_line(text: str, script: str | None = None) -> str:
+    """How ``text`` is read, on one line: the text, its Zhuyin and its spoken pinyin."""
+    items = tuple(dataclasses.replace(item, text=display_text(item.text, script)) if isinstance(item, Syllable)
+                  else item for item in to_items(text))
+    return format_reading(items)
 
 
 def timeline_json(timeline: Timeline) -> dict[str, object]:

@@ -1,1 +1,39 @@
-"""speech stage."""
+"""Speech: syllables and pauses to audio, with the exact span of every item.
+
+Voices (``get_voice(name)``): ``"neural"`` (natural, the default), ``"espeak"``
+(fast, for tests) and ``"pool:DIR"`` (the paper's pool of recorded syllables).
+Each has ``speak(items, rate=1.0) -> Speech``; :func:`speak_clauses` yields the
+speech clause by clause so playback can start early.
+"""
+
+from imagetalk.speech._util import join_speech
+from imagetalk.speech.neural import ensure_neural_weights
+from imagetalk.speech.pinyin import baker_phones, base_syllables, toned_syllables
+from imagetalk.speech.pool import PoolReport, build_pool, check_pool
+from imagetalk.speech.registry import (
+    DEFAULT_VOICE,
+    VOICE_NAMES,
+    Voice,
+    VoiceInfo,
+    get_voice,
+    list_voices,
+    speak_clauses,
+)
+
+__all__ = [
+    "DEFAULT_VOICE",
+    "VOICE_NAMES",
+    "Voice",
+    "VoiceInfo",
+    "get_voice",
+    "list_voices",
+    "speak_clauses",
+    "join_speech",
+    "ensure_neural_weights",
+    "build_pool",
+    "check_pool",
+    "PoolReport",
+    "baker_phones",
+    "base_syllables",
+    "toned_syllables",
+]

@@ -129,7 +129,9 @@ def syllable_parts(syllable: str) -> tuple[str, str, str]:
     if not m:
         raise ValueError(f"not a Mandarin syllable: {syllable!r}")
     base, r, tone = m.group(1), m.group(2), m.group(3) or "1"
-    parts = _base_parts(base + r) if r and base + r in _SPECIAL else None
+    parts = None
+    if r and base + r in _SPECIAL:  # "er" itself, not an r-suffix
+        parts, r = _SPECIAL[base + r], ""
     if parts is None:
         parts = _base_parts(base)
         if parts is None and r:  # "er" itself, not an r-suffix
@@ -179,9 +181,8 @@ def base_syllables() -> frozenset[str]:
 
     Used by the tests to check that each one has an initial, final and Zhuyin.
     """
-    from pypinyin.pinyin_dict import pinyin_dict
-    from pypinyin.style._utils import replace_symbol_to_number  # noqa: F401  (API check)
     from pypinyin.contrib.tone_convert import to_tone3
+    from pypinyin.pinyin_dict import pinyin_dict
 
     bases = set()
     for readings in pinyin_dict.values():

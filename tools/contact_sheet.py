@@ -1,0 +1,165 @@
+"""Render every mouth shape, a half blink and every emotion on the example faces.
+
+    python tools/contact_sheet.py [-o docs/contact_sheet.png] [--crop]
+
+One row per face (skimage's astronaut, matplotlib's Grace Hopper when
+matplotlib is installed, and the drawings in ../shared/data/faces), one
+column per expression. Mouth shapes go through ``imagetalk.pipeline.renderer``
+with a one-key timeline, exactly as a video frame would; the blink and the
+emotions, which the timeline cannot name, are posed directly with
+``expression_to_image`` and drawn with ``MeshWarper`` (plus the same mouth
+fill). Each cell is cropped round the face, so the lips are big enough to
+judge. Look at the sheet after changing tools/build_talk_mask.py.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
+
+ROOT = Path(__file__).resolve().parents[1]
+FACES = ROOT.parent / "shared" / "data" / "faces"
+MOUTHS = ("rest", "semi_neutral", "closed", "lip_teeth", "teeth", "teeth_forward", "open", "mid", "spread",
+          "round", "round_close")
+OTHERS = ("blink", "happy", "sad", "anger", "horror", "surprise")
+CELL = 150
+
+
+def example_faces() -> list[tuple[str, np.ndarray]]:
+    """(name, RGB image) of every example face that is available here."""
+    from skimage import data
+
+    from imagetalk.media.image import load_image
+
+    faces = [("astronaut", data.astronaut())]
+    try:
+        from matplotlib import cbook
+
+        with cbook.get_sample_data("grace_hopper.jpg") as handle:
+            buffer = np.frombuffer(handle.read(), np.uint8)
+        faces.append(("grace_hopper", cv2.cvtColor(cv2.imdecode(buffer, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)))
+    except (ImportError, OSError):
+        logging.warning("matplotlib is not installed: no Grace Hopper row")
+    for path in sorted(FACES.glob("*.png")):
+        faces.append((path.stem, load_image(path)))
+    return faces
+
+
+def _posed(face, offsets: np.ndarray) -> np.ndarray:
+    """One frame with the mask posed by ``offsets``, drawn as the renderer draws."""
+    from imagetalk.face.mask import expression_to_image, load_talk_mask
+    from imagetalk.render.mouth import fill_mouth, keep_source_interior, sample_mouth_colours
+    from imagetalk.render.warp import MeshWarper
+
+    generic = load_talk_mask()
+    vertices = expression_to_image(face.mask, offsets)
+    frame = MeshWarper(face.image, face.mask.vertices_px, face.mask.triangles).warp(vertices)
+    groups = generic.groups
+    inner = np.array(groups["inner_lip_upper"] + groups["inner_lip_lower"][-2:0:-1])
+    outer = np.array(groups["outer_lip_upper"] + groups["outer_lip_lower"][-2:0:-1])
+    dark, teeth = sample_mouth_colours(face.image, face.mask.vertices_px[outer])
+    height = np.ptp(face.mask.vertices_px[outer][:, 1]) or 1.0
+
+    def gap(v):
+        up, low = groups["inner_lip_upper"], groups["inner_lip_lower"]
+        return float(np.linalg.norm(v[low[len(low) // 2]] - v[up[len(up) // 2]]))
+
+    neutral_gap = gap(face.mask.vertices_px)
+    opening = (gap(vertices) - neutral_gap) / height
+    if opening > 0.02:
+        fill_mouth(frame, vertices[inner], dark, float(min(opening * 1.5, 1.0)), colour_teeth=teeth)
+        if neutral_gap > 0:  # a mouth open in the picture keeps its own teeth, as in the renderer
+            upper_middle = groups["inner_lip_upper"][len(groups["inner_lip_upper"]) // 2]
+            shift = vertices[upper_middle] - face.mask.vertices_px[upper_middle]
+            keep_source_interior(frame, face.image, face.mask.vertices_px[inner], vertices[inner], shift,
+                                 np.ones(2))
+    return frame
+
+
+def _mouth(face, shape: str) -> np.ndarray:
+    from imagetalk import pipeline
+    from imagetalk.animate.life import LifeSettings
+    from imagetalk.types import MouthKey, Timeline
+
+    still = pipeline.Settings(life=LifeSettings(blink=False, head=0.0, jitter_px=0.0))
+    frame_at = pipeline.renderer(face, Timeline(1.0, (MouthKey(0.0, shape),)), still)
+    return frame_at(0.5)
+
+
+def render_row(name: str, image: np.ndarray) -> tuple[np.ndarray, str]:
+    """One row of cells for one face, and how it was fitted."""
+    from imagetalk.errors import FaceNotFoundError
+    from imagetalk.face.mask import fit_image, load_expressions, load_talk_mask
+    from imagetalk.pipeline import Face
+
+    generic = load_talk_mask()
+    pool = load_expressions()
+    height, width = image.shape[:2]
+    image = np.ascontiguousarray(image[: height - height % 2, : width - width % 2])
+    try:
+        fitted = fit_image(generic, image, name=name)
+    except FaceNotFoundError:
+        return np.zeros((CELL, CELL, 3), np.uint8), "no face"
+    face = Face(image, fitted)
+    # A square crop round the face box, with a margin, for every cell of the row.
+    x0, y0 = fitted.base_norm[0] * image.shape[1], fitted.base_norm[1] * image.shape[0]
+    w, h = fitted.size_norm[0] * image.shape[1], fitted.size_norm[1] * image.shape[0]
+    side = 1.25 * max(w, h)
+    cx, cy = x0 + w / 2, y0 + h / 2 + 0.05 * h
+    box = np.array([cx - side / 2, cy - side / 2, cx + side / 2, cy + side / 2])
+    cells = []
+    for label in MOUTHS + OTHERS:
+        if label in MOUTHS:
+            try:
+                frame = _mouth(face, label)
+            except Exception as error:  # the renderer belongs to another stage; do not stop the sheet
+                logging.warning("renderer failed on %s (%s); posing directly", label, error)
+                frame = _posed(face, pool.offsets[label])
+        else:
+            weight = 0.5 if label == "blink" else 1.0
+            frame = _posed(face, weight * pool.offsets[label])
+        crop = _crop(frame, box)
+        cv2.putText(crop, label, (3, CELL - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 0), 1, cv2.LINE_AA)
+        cells.append(crop)
+    return np.hstack(cells), fitted.source
+
+
+def _crop(frame: np.ndarray, box: np.ndarray) -> np.ndarray:
+    x0, y0, x1, y1 = box
+    scale = CELL / (x1 - x0)
+    affine = np.array([[scale, 0, -x0 * scale], [0, scale, -y0 * scale]])
+    return cv2.warpAffine(frame, affine, (CELL, CELL), flags=cv2.INTER_AREA, borderMode=cv2.BORDER_REPLICATE)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("-o", "--output", default=str(ROOT / "docs" / "contact_sheet.png"))
+    parser.add_argument("--only", help="render only the face with this name")
+    args = parser.parse_args()
+    rows = []
+    for name, image in example_faces():
+        if args.only and name != args.only:
+            continue
+        row, source = render_row(name, image)
+        label = np.zeros((CELL, 110, 3), np.uint8)
+        cv2.putText(label, name[:14], (3, 70), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (255, 255, 255), 1, cv2.LINE_AA)
+        cv2.putText(label, source, (3, 90), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (180, 180, 180), 1, cv2.LINE_AA)
+        row = np.hstack([label, row]) if row.shape[1] > CELL else np.hstack(
+            [label, row, np.zeros((CELL, CELL * (len(MOUTHS) + len(OTHERS) - 1), 3), np.uint8)])
+        rows.append(row)
+        print(f"{name}: {source}")
+    sheet = np.vstack(rows)
+    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(args.output, cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
+    print(f"wrote {args.output} ({sheet.shape[1]}x{sheet.shape[0]})")
+
+
+if __name__ == "__main__":
+    main()
