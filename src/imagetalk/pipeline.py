@@ -48,10 +48,19 @@ from imagetalk.render.overlay import draw_mesh
 from imagetalk.render.warp import MeshWarper
 from imagetalk.speech import DEFAULT_VOICE, VOICE_NAMES, get_voice
 from imagetalk.text.syllables import display_text, format_reading, to_items
-from imagetalk.types import EmotionSegment, ExpressionPool, FittedMask, Pause, Speech, Syllable, Timeline
+from imagetalk.types import (
+    EmotionSegment,
+    ExpressionPool,
+    FittedMask,
+    MouthKey,
+    Pause,
+    Speech,
+    Syllable,
+    Timeline,
+)
 
 __all__ = ["Settings", "Face", "Video", "read_face", "fit_face", "speak", "pad_speech", "animate",
-           "Poser", "pose_at", "renderer", "say", "video_of", "replay", "load_timeline",
+           "Poser", "pose_at", "renderer", "say", "idle_timeline", "video_of", "replay", "load_timeline",
            "write_exports", "items_json", "reading_line", "timeline_json", "save_mask", "save_preview"]
 
 _MAX_DEFAULT_SIDE = 1920
@@ -275,6 +284,13 @@ def animate(speech: Speech, settings: Settings = Settings(), seed: int = 0) -> T
     timeline = build_timeline(speech.items, speech.spans_s, shapes, speech.duration_s, settings.timing)
     timeline = add_life(timeline, settings.life, seed)
     emotions = _sentence_emotions(speech, settings.emotions)
+    return dataclasses.replace(timeline, emotions=emotions, ease=settings.ease)
+
+
+def idle_timeline(duration_s: float, settings: Settings = Settings(), seed: int = 0) -> Timeline:
+    """A face alive but silent for ``duration_s``: blinks, head motion, perturbation, and the emotion if any."""
+    timeline = add_life(Timeline(duration_s, (MouthKey(0.0, "rest"),)), settings.life, seed)
+    emotions = tuple(EmotionSegment(-1.0, duration_s + 1.0, name, strength) for name, strength in settings.emotions[:1])
     return dataclasses.replace(timeline, emotions=emotions, ease=settings.ease)
 
 
