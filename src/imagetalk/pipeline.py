@@ -43,9 +43,8 @@ from imagetalk.face.mask import (
 from imagetalk.files import atomic_path
 from imagetalk.media.image import is_video, load_image, video_frames, write_png
 from imagetalk.media.video import frame_count, write_mp4
-from imagetalk.render.mouth import fill_mouth, keep_source_interior, sample_mouth_colours
+from imagetalk.render.face import FaceRenderer
 from imagetalk.render.overlay import draw_mesh
-from imagetalk.render.warp import MeshWarper
 from imagetalk.speech import DEFAULT_VOICE, VOICE_NAMES, get_voice
 from imagetalk.text.syllables import display_text, format_reading, to_items
 from imagetalk.types import (
@@ -385,39 +384,19 @@ def renderer(face: Face, timeline: Timeline, settings: Settings = Settings()) ->
     if target != long_side:
         scale = target / long_side
     out_size = (max(2, round(width * scale / 2) * 2), max(2, round(height * scale / 2) * 2))
-    scale_xy = np.array([out_size[0] / width, out_size[1] / height])
-    warper = MeshWarper(face.image, face.mask.vertices_px, face.mask.triangles, output_size=out_size)
-    inner = np.array(generic.groups["inner_lip_upper"] + generic.groups["inner_lip_lower"][-2:0:-1])
-    outer = np.array(generic.groups["outer_lip_upper"] + generic.groups["outer_lip_lower"][-2:0:-1])
-    dark, teeth = sample_mouth_colours(face.image, face.mask.vertices_px[outer])
-    mouth_height = np.ptp(face.mask.vertices_px[outer][:, 1]) or 1.0
-    neutral_gap = _gap(face.mask.vertices_px, generic.groups)
-    upper_middle = generic.groups["inner_lip_upper"][len(generic.groups["inner_lip_upper"]) // 2]
-    # A source whose mouth is already open (a smile with teeth) keeps its own interior.
-    source_open = neutral_gap > 0.0
+    groups = generic.groups
+    face_renderer = FaceRenderer(
+        face.image, face.mask.vertices_px, face.mask.triangles,
+        inner_lip_upper=groups["inner_lip_upper"], inner_lip_lower=groups["inner_lip_lower"],
+        outer_lip_upper=groups["outer_lip_upper"], outer_lip_lower=groups["outer_lip_lower"],
+        eyes=[(groups["right_eye_upper"], groups["right_eye_lower"]),
+              (groups["left_eye_upper"], groups["left_eye_lower"])],
+        output_size=out_size)
 
     def frame_at(time_s: float) -> np.ndarray:
-        vertices = pose_at(poser, timeline, time_s)
-        # Pixel centres are at integer coordinates, so scaling maps (v + 0.5) to (v + 0.5) * scale.
-        output_vertices = (vertices + 0.5) * scale_xy - 0.5
-        frame = warper.warp(output_vertices)
-        opening = (_gap(vertices, generic.groups) - neutral_gap) / mouth_height
-        if opening > 0.02:
-            fill_mouth(frame, output_vertices[inner], dark, float(min(opening * 1.5, 1.0)), colour_teeth=teeth)
-            if source_open:
-                shift = vertices[upper_middle] - face.mask.vertices_px[upper_middle]
-                keep_source_interior(frame, face.image, face.mask.vertices_px[inner], output_vertices[inner],
-                                     shift, scale_xy)
-        return frame
+        return face_renderer.render(pose_at(poser, timeline, time_s))
 
     return frame_at
-
-
-def _gap(vertices: np.ndarray, groups: dict[str, tuple[int, ...]]) -> float:
-    """Distance between the middle of the upper and lower inner lips, in pixels."""
-    upper, lower = groups["inner_lip_upper"], groups["inner_lip_lower"]
-    middle = len(upper) // 2
-    return float(np.linalg.norm(vertices[lower[middle]] - vertices[upper[middle]]))
 
 
 def say(image: str | os.PathLike[str] | np.ndarray | Face, text: str, settings: Settings = Settings(),
