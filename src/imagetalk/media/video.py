@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from collections.abc import Iterable
 from fractions import Fraction
 from pathlib import Path
+from queue import Full, Queue
 
 import av
 import numpy as np
@@ -22,6 +24,7 @@ from imagetalk.files import atomic_path
 __all__ = ["frame_count", "write_mp4"]
 
 _AAC_FRAME = 1024  # samples per AAC frame
+_QUEUE_FRAMES = 8  # frames waiting for the encoder: enough to overlap, few enough to stay small
 
 
 def frame_count(duration_s: float, fps: int) -> int:
@@ -68,33 +71,42 @@ def write_mp4(path: str | os.PathLike[str], frames: Iterable[np.ndarray], n_fram
 
 def _encode(path: Path, frames: Iterable[np.ndarray], n_frames: int, fps: int, audio: np.ndarray,
             sample_rate: int, progress: bool) -> None:
+    """Render (the caller's iterator) on this thread while a second thread encodes.
+
+    A bounded queue keeps at most a few frames in memory, so a long job streams
+    instead of piling up; libx264 releases the GIL, so the two overlap.
+    """
     total_samples = round(n_frames * sample_rate / fps)
     samples = np.zeros(total_samples, dtype=np.float32)
     used = min(total_samples, len(audio))
     samples[:used] = audio[:used]
+    queue: Queue[np.ndarray | None] = Queue(maxsize=_QUEUE_FRAMES)
+    failure: list[BaseException] = []
     with av.open(str(path), mode="w", format="mp4") as container:
-        video = None
         sound = container.add_stream("aac", rate=sample_rate, layout="mono")
+        encoder = threading.Thread(target=_encode_video, args=(container, queue, fps, failure), daemon=True)
         bar = tqdm(total=n_frames, unit="frame", desc="rendering", disable=not progress, leave=False)
         written = 0
-        for rgb in frames:
-            if video is None:
-                height, width = rgb.shape[:2]
-                video = container.add_stream("libx264", rate=Fraction(fps, 1))
-                video.width, video.height = width, height
-                video.pix_fmt = "yuv420p"
-                video.options = {"crf": "18", "preset": "veryfast"}
-                video.codec_context.time_base = Fraction(1, fps)
-            frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
-            frame.pts = written
-            frame.time_base = Fraction(1, fps)
-            container.mux(video.encode(frame))
-            written += 1
-            bar.update(1)
-        bar.close()
-        if video is None or written != n_frames:
+        try:
+            encoder.start()
+            for rgb in frames:
+                while not failure:
+                    try:
+                        queue.put(rgb, timeout=0.2)
+                        break
+                    except Full:
+                        continue
+                if failure:
+                    break
+                written += 1
+                bar.update(1)
+        finally:
+            _finish(queue, encoder)
+            bar.close()
+        if failure:
+            raise failure[0]
+        if written != n_frames:
             raise RuntimeError(f"expected {n_frames} frames, got {written}")
-        container.mux(video.encode(None))
         for start in range(0, total_samples, _AAC_FRAME):
             chunk = samples[start:start + _AAC_FRAME]
             frame = av.AudioFrame.from_ndarray(chunk[None, :], format="flt", layout="mono")
@@ -103,3 +115,43 @@ def _encode(path: Path, frames: Iterable[np.ndarray], n_frames: int, fps: int, a
             frame.time_base = Fraction(1, sample_rate)
             container.mux(sound.encode(frame))
         container.mux(sound.encode(None))
+
+
+def _finish(queue: Queue, encoder: threading.Thread) -> None:
+    """Tell the encoder there are no more frames and wait for it, even after an error."""
+    if not encoder.is_alive():
+        return
+    while True:
+        try:
+            queue.put(None, timeout=0.2)
+            break
+        except Full:
+            if not encoder.is_alive():
+                return
+    encoder.join()
+
+
+def _encode_video(container, queue: Queue, fps: int, failure: list[BaseException]) -> None:
+    video = None
+    try:
+        index = 0
+        while (rgb := queue.get()) is not None:
+            if video is None:
+                height, width = rgb.shape[:2]
+                video = container.add_stream("libx264", rate=Fraction(fps, 1))
+                video.width, video.height = width, height
+                video.pix_fmt = "yuv420p"
+                video.options = {"crf": "18", "preset": "veryfast"}
+                video.codec_context.time_base = Fraction(1, fps)
+            frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
+            frame.pts = index
+            frame.time_base = Fraction(1, fps)
+            container.mux(video.encode(frame))
+            index += 1
+        if video is not None:
+            container.mux(video.encode(None))
+    except BaseException as error:  # handed to the rendering thread, which re-raises it
+        failure.append(error)
+        # Drain so the producer is never left blocked on a full queue.
+        while queue.get() is not None:
+            pass
