@@ -9,6 +9,7 @@ import pytest
 
 import imagetalk
 from imagetalk.animate.export import decode_params, encode_params, timeline_from_json, timeline_to_json, visemes_tsv
+from imagetalk.animate.life import LifeSettings
 from imagetalk.cli import main
 from imagetalk.errors import TimelineFileError
 from imagetalk.face.mask import load_talk_mask
@@ -126,3 +127,16 @@ def test_an_emotion_per_sentence(face):
     assert second.start_s == boundary
     sad_start = [s for s in video.timeline.syllables if s.text == "我"][1].start_s
     assert video.timeline.syllables[0].start_s < boundary < sad_start
+
+
+def test_mouth_opens_widest_for_a_finals(face):
+    still = Settings(life=LifeSettings(blink=False, head=0, jitter_px=0))
+    video = imagetalk.say(face, "他去喝咖啡，我們吃米飯。", still)
+    widest: dict[str, float] = {}
+    for syllable in video.timeline.syllables:
+        # From b to c: the syllable's own key frames, before it morphs on toward the next one.
+        times = np.linspace(syllable.start_s, syllable.start_s + 0.4 * (syllable.end_s - syllable.start_s), 12)
+        widest[syllable.text] = max(inner_gap(video.pose_at(t)) for t in times)
+    a_finals = [widest[c] for c in "他咖"]
+    others = [widest[c] for c in "去喝我們吃米"]
+    assert min(a_finals) > max(others), widest

@@ -24,7 +24,15 @@ import numpy as np
 
 from imagetalk.animate.emotion import EMOTIONS, emotion_weights
 from imagetalk.animate.export import encode_params, params_json, timeline_from_json, timeline_to_json, visemes_tsv
-from imagetalk.animate.life import LifeSettings, add_life, blink_weight, head_at, move_head, perturb
+from imagetalk.animate.life import (
+    LifeSettings,
+    add_life,
+    blink_weight,
+    head_at,
+    head_depth,
+    move_head,
+    perturb,
+)
 from imagetalk.animate.pose import blend_offsets, mouth_weights
 from imagetalk.animate.timing import TimingRules, build_timeline
 from imagetalk.animate.visemes import SHAPES, viseme
@@ -321,6 +329,7 @@ class Poser:
     centre_px: np.ndarray
     radius_px: float
     closure_px: np.ndarray
+    depth: np.ndarray
 
     @classmethod
     def for_face(cls, face: Face) -> Poser:
@@ -329,8 +338,10 @@ class Poser:
         upper, lower = generic.groups["inner_lip_upper"], generic.groups["inner_lip_lower"]
         moving = generic.roles == "face"
         oval = face.mask.vertices_px[list(generic.groups["face_oval"])]
-        return cls(face, pool, np.array(list(zip(upper, lower, strict=True))), moving, oval.mean(axis=0),
-                   float(np.ptp(oval[:, 0])) / 2 or 1.0, _closure(face.mask.vertices_px, generic.groups))
+        centre, radius = oval.mean(axis=0), float(np.ptp(oval[:, 0])) / 2 or 1.0
+        return cls(face, pool, np.array(list(zip(upper, lower, strict=True))), moving, centre, radius,
+                   _closure(face.mask.vertices_px, generic.groups),
+                   head_depth(face.mask.vertices_px[moving], centre, radius))
 
 
 def _closure(vertices: np.ndarray, groups: dict[str, tuple[int, ...]]) -> np.ndarray:
@@ -368,7 +379,8 @@ def pose_at(poser: Poser, timeline: Timeline, time_s: float) -> np.ndarray:
     speaking = sum(w for name, w in weights.items() if name in _MOUTH_SHAPES and name != "rest")
     if speaking:
         vertices = vertices + min(speaking, 1.0) * poser.closure_px
-    vertices = move_head(vertices, poser.moving, poser.centre_px, poser.radius_px, head_at(timeline.head, time_s))
+    vertices = move_head(vertices, poser.moving, poser.centre_px, poser.radius_px, head_at(timeline.head, time_s),
+                         poser.depth)
     return perturb(vertices, poser.moving, poser.centre_px, poser.radius_px, time_s, timeline.jitter_px,
                    timeline.seed)
 

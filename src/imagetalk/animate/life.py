@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -18,7 +19,8 @@ import numpy as np
 
 from imagetalk.types import HeadKey, Timeline
 
-__all__ = ["LifeSettings", "add_life", "blink_times", "blink_weight", "head_curve", "head_at", "move_head",
+__all__ = ["LifeSettings", "add_life", "blink_times", "blink_weight", "head_curve", "head_at", "head_depth",
+           "move_head",
            "perturb", "HEAD_SAMPLE_HZ"]
 
 _BLINK_CLOSE_S = 0.06  # lids close fast ...
@@ -140,8 +142,26 @@ def head_at(head: Sequence[HeadKey], time_s: float) -> tuple[float, float, float
             a.roll + (b.roll - a.roll) * fraction)
 
 
+def head_depth(vertices: np.ndarray, centre_px: np.ndarray, radius_px: float) -> np.ndarray:
+    """How much each vertex follows a turn: 1 at the centre of the face, down to 0.35 at its rim.
+
+    Parameters
+    ----------
+    vertices : (N, 2) float array
+        Face vertices in pixels (the neutral ones: depth belongs to the face, not the pose).
+    centre_px : (2,) float array
+    radius_px : float
+
+    Returns
+    -------
+    (N, 1) float array
+    """
+    distance = np.linalg.norm(vertices - centre_px, axis=1) / radius_px
+    return np.clip(1.0 - 0.45 * distance**2, 0.35, 1.0)[:, None]
+
+
 def move_head(vertices: np.ndarray, moving: np.ndarray, centre_px: np.ndarray, radius_px: float,
-              pose: tuple[float, float, float]) -> np.ndarray:
+              pose: tuple[float, float, float], depth: np.ndarray | None = None) -> np.ndarray:
     """The paper's linear transform of the mask for head motion (§5.3).
 
     Vertices shift in one direction, the centre of the face (nearer the
@@ -160,6 +180,9 @@ def move_head(vertices: np.ndarray, moving: np.ndarray, centre_px: np.ndarray, r
         Half the face's width.
     pose : (yaw, pitch, roll)
         From :func:`head_at`.
+    depth : (F, 1) float array, optional
+        :func:`head_depth` of the moving vertices, computed once per face; by
+        default from the vertices given.
 
     Returns
     -------
@@ -170,13 +193,21 @@ def move_head(vertices: np.ndarray, moving: np.ndarray, centre_px: np.ndarray, r
         return vertices
     moved = vertices.copy()
     face = vertices[moving]
-    distance = np.linalg.norm(face - centre_px, axis=1) / radius_px
-    depth = np.clip(1.0 - 0.45 * distance**2, 0.35, 1.0)[:, None]
+    if depth is None:
+        depth = head_depth(face, centre_px, radius_px)
     shift = np.array([yaw * _YAW_SHIFT, pitch * _PITCH_SHIFT]) * radius_px
     angle = roll * _ROLL_RAD
     rotation = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
     moved[moving] = centre_px + (face - centre_px) @ rotation.T + shift * depth
     return moved
+
+
+@functools.lru_cache(maxsize=16)
+def _jitter_pattern(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Frequencies, phases and spatial waves of the perturbation, drawn once per seed."""
+    rng = np.random.default_rng([seed, 13])
+    return (rng.uniform(0.3, 1.2, size=(2, 3)), rng.uniform(0, 2 * math.pi, size=(2, 3)),
+            rng.uniform(1.0, 3.0, size=(2, 3, 2)))
 
 
 def perturb(vertices: np.ndarray, moving: np.ndarray, centre_px: np.ndarray, radius_px: float, time_s: float,
@@ -189,10 +220,7 @@ def perturb(vertices: np.ndarray, moving: np.ndarray, centre_px: np.ndarray, rad
     """
     if jitter_px <= 0:
         return vertices
-    rng = np.random.default_rng([seed, 13])
-    freq = rng.uniform(0.3, 1.2, size=(2, 3))
-    phase = rng.uniform(0, 2 * math.pi, size=(2, 3))
-    wave = rng.uniform(1.0, 3.0, size=(2, 3, 2))
+    freq, phase, wave = _jitter_pattern(seed)
     moved = vertices.copy()
     relative = (vertices[moving] - centre_px) / radius_px
     for axis in range(2):
