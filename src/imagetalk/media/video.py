@@ -85,6 +85,11 @@ def _encode(path: Path, frames: Iterable[np.ndarray], n_frames: int, fps: int, a
     with av.open(str(path), mode="w", format="mp4") as container:
         sound = container.add_stream("aac", rate=sample_rate, layout="mono")
         encoder = threading.Thread(target=_encode_video, args=(container, queue, fps, failure), daemon=True)
+        # The sound is known before the first frame: encode it meanwhile, mux it at the end.
+        audio_packets: list = []
+        audio_thread = threading.Thread(target=_encode_audio, args=(sound, samples, sample_rate, audio_packets),
+                                        daemon=True)
+        audio_thread.start()
         bar = tqdm(total=n_frames, unit="frame", desc="rendering", disable=not progress, leave=False)
         written = 0
         try:
@@ -107,14 +112,19 @@ def _encode(path: Path, frames: Iterable[np.ndarray], n_frames: int, fps: int, a
             raise failure[0]
         if written != n_frames:
             raise RuntimeError(f"expected {n_frames} frames, got {written}")
-        for start in range(0, total_samples, _AAC_FRAME):
-            chunk = samples[start:start + _AAC_FRAME]
-            frame = av.AudioFrame.from_ndarray(chunk[None, :], format="flt", layout="mono")
-            frame.sample_rate = sample_rate
-            frame.pts = start
-            frame.time_base = Fraction(1, sample_rate)
-            container.mux(sound.encode(frame))
-        container.mux(sound.encode(None))
+        audio_thread.join()
+        for packet in audio_packets:
+            container.mux(packet)
+
+
+def _encode_audio(sound, samples: np.ndarray, sample_rate: int, packets: list) -> None:
+    for start in range(0, len(samples), _AAC_FRAME):
+        frame = av.AudioFrame.from_ndarray(samples[None, start:start + _AAC_FRAME], format="flt", layout="mono")
+        frame.sample_rate = sample_rate
+        frame.pts = start
+        frame.time_base = Fraction(1, sample_rate)
+        packets.extend(sound.encode(frame))
+    packets.extend(sound.encode(None))
 
 
 def _finish(queue: Queue, encoder: threading.Thread) -> None:
