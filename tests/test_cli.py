@@ -133,3 +133,36 @@ def test_errors_have_no_traceback_in_a_real_process(tmp_path):
 def test_output_same_as_input_is_refused(tmp_path, astronaut_png, capsys):
     code, _, err = run(["fit", str(astronaut_png), "-o", str(astronaut_png)], capsys)
     assert code == 2 and "is the input" in err
+
+
+def test_say_speaks_with_a_syllable_pool(tmp_path, astronaut_png, capsys):
+    from imagetalk.speech import build_pool, get_voice
+
+    pool = tmp_path / "pool"
+    build_pool(pool, get_voice("espeak"), syllables=["ni3", "ni2", "hao3"])
+    out, timeline = tmp_path / "pool.mp4", tmp_path / "pool.json"
+    code, _, err = run(["say", str(astronaut_png), "你好", "--voice", f"pool:{pool}", "-o", str(out),
+                        "--timeline", str(timeline), "--quiet"], capsys)
+    assert code == 0, err
+    syllables = json.loads(timeline.read_text())["syllables"]
+    assert [s["text"] for s in syllables] == ["你", "好"]
+    # The paper's pool speaks 3-4 syllables a second: each fits a 300-400 ms frame.
+    for item in syllables:
+        assert 0.25 <= item["end"] - item["start"] <= 0.45
+
+
+def test_voices_lists_all_three(capsys):
+    code, out, _ = run(["voices"], capsys)
+    assert code == 0
+    names = [line.split()[0] for line in out.strip().splitlines()]
+    assert names == ["neural", "espeak", "pool:DIR"]
+
+
+def test_fit_by_points_then_say(tmp_path, astronaut_png, capsys):
+    mask = tmp_path / "points.json"
+    code, _, err = run(["fit", str(astronaut_png), "-o", str(mask), "--points", "205,125;250,128;213,175;247,177"],
+                       capsys)
+    assert code == 0, err
+    assert json.loads(mask.read_text())["source"] == "points"
+    code, _, err = run(["fit", str(astronaut_png), "-o", str(mask), "--points", "1,2;3"], capsys)
+    assert code == 2 and "--points" in err
