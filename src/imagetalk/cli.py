@@ -27,6 +27,7 @@ examples:
   imagetalk say face.jpg "你好" --emotion happy:0.7 --visemes mouth.tsv --params face.bin
   imagetalk say face.jpg --from-timeline out.json -o again.mp4
   imagetalk pinyin "銀行長江" --json
+  imagetalk play face.jpg photo2.png "你好"          a live window: type Chinese, the face answers
   imagetalk voices                                 which voices are installed, and their licences
   imagetalk pool build my_pool --voice neural      record every syllable, then edit any with your own
 
@@ -126,6 +127,25 @@ def _parser() -> argparse.ArgumentParser:
     pinyin.add_argument("--json", action="store_true", help="print a JSON list")
     pinyin.add_argument("--script", choices=("traditional", "simplified"), help="show the text in this script "
                         "(the reading does not change)")
+
+    play = commands.add_parser("play", help="a live window: the face idles and speaks what you type, with sound",
+                               description="Open a window where the face blinks and moves, and speaks each line "
+                               "typed (in the window or the terminal). Tab: next IMAGE, F1 or M: mask overlay, "
+                               "F2: next emotion, Esc: quit.")
+    play.add_argument("inputs", nargs="+", metavar="IMAGE [IMAGE...] [TEXT]", help="face pictures, then text to "
+                      "say at once")
+    play.add_argument("--fps", type=int, default=60, help="window frames per second (default 60)")
+    play.add_argument("--size", type=int, default=512, metavar="PX", help="long side of the face (default 512)")
+    play.add_argument("--seed", type=int, default=0, help="makes blinking and motion reproducible")
+    play.add_argument("--voice", default="neural", help="neural (default), espeak or pool:DIR")
+    play.add_argument("--rate", type=float, default=1.0, help="speaking rate, 0.5 to 2 (default 1)")
+    play.add_argument("--coarticulation", choices=("continuous", "neutral"), default="continuous")
+    play.add_argument("--no-blink", action="store_true", help="keep the eyes open")
+    play.add_argument("--head", type=float, default=1.0, metavar="0..2", help="head motion strength")
+    play.add_argument("--jitter", type=float, default=1.0, metavar="PX", help="perturbation in pixels")
+    play.add_argument("--emotion", metavar="NAME[:STRENGTH]", help="start with this emotion (F2 cycles)")
+    play.add_argument("--ease", action="store_true", help="ease between mouth key frames")
+    play.add_argument("--no-stdin", action="store_true", help="do not read text from the terminal")
 
     voices = commands.add_parser("voices", help="list the voices, whether installed, and their licences",
                                  description="List the voices: name, installed or not, sample rate, licence.")
@@ -295,6 +315,12 @@ def _main(argv: Sequence[str] | None) -> int:
         else:
             print(reading_line(text, args.script))
         return 0
+    if args.command == "play":
+        from imagetalk.live.player import play, split_inputs
+
+        images, text = split_inputs(args.inputs)
+        return play(images, text, _settings(args), args.voice, seed=args.seed, fps=args.fps, size=args.size,
+                    stdin=not args.no_stdin)
     if args.command == "voices":
         from imagetalk.speech import list_voices
 

@@ -53,7 +53,7 @@ from imagetalk.media.image import is_video, load_image, video_frames, write_png
 from imagetalk.media.video import frame_count, write_mp4
 from imagetalk.render.face import FaceRenderer
 from imagetalk.render.overlay import draw_mesh
-from imagetalk.speech import DEFAULT_VOICE, VOICE_NAMES, get_voice
+from imagetalk.speech import DEFAULT_VOICE, VOICE_NAMES, get_voice, speak_clauses
 from imagetalk.text.syllables import display_text, format_reading, to_items
 from imagetalk.types import (
     EmotionSegment,
@@ -66,8 +66,8 @@ from imagetalk.types import (
     Timeline,
 )
 
-__all__ = ["Settings", "Face", "Video", "read_face", "fit_face", "speak", "pad_speech", "animate",
-           "Poser", "pose_at", "renderer", "say", "idle_timeline", "video_of", "replay", "load_timeline",
+__all__ = ["Settings", "Face", "Video", "EMOTIONS", "read_face", "fit_face", "speak", "speak_stream", "pad_speech",
+           "animate", "Poser", "pose_at", "renderer", "say", "idle_timeline", "video_of", "replay", "load_timeline",
            "write_exports", "items_json", "reading_line", "timeline_json", "save_mask", "save_preview"]
 
 _MAX_DEFAULT_SIDE = 1920
@@ -266,6 +266,11 @@ def speak(text: str, voice: str = DEFAULT_VOICE, rate: float = 1.0) -> Speech:
     """
     items = to_items(text)
     return _voice(voice).speak(items, rate=rate)
+
+
+def speak_stream(text: str, voice: str = DEFAULT_VOICE, rate: float = 1.0) -> Iterator[Speech]:
+    """Like :func:`speak`, clause by clause (the pieces play back to back), so playback can start sooner."""
+    return speak_clauses(_voice(voice), to_items(text), rate)
 
 
 def pad_speech(speech: Speech, lead_s: float = 0.25, tail_s: float = 0.35) -> Speech:

@@ -1,0 +1,243 @@
+"""The live player, run headless: SDL's dummy video and audio drivers, scripted events, a fake clock."""
+
+from __future__ import annotations
+
+import os
+
+os.environ["SDL_VIDEODRIVER"] = "dummy"
+os.environ["SDL_AUDIODRIVER"] = "dummy"
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+
+from importlib import resources  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+pygame = pytest.importorskip("pygame")
+
+from imagetalk import pipeline  # noqa: E402
+from imagetalk.animate.life import LifeSettings  # noqa: E402
+from imagetalk.live import player as live  # noqa: E402
+from imagetalk.types import Speech, Syllable  # noqa: E402
+
+TEXT = "你好，大家好。"
+STILL = pipeline.Settings(voice="espeak", life=LifeSettings(blink=False, head=0.0, jitter_px=0.0))
+
+
+@pytest.fixture(scope="module")
+def face_path():
+    with resources.as_file(resources.files("imagetalk").joinpath("data", "faces", "demo_face.png")) as path:
+        yield str(path)
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def fake_stream(text: str, voice: str, rate: float):
+    """A voice-free stand-in: one syllable 'ma' per character, 0.25 s each, a tone for sound."""
+    sample_rate = 16000
+    n = max(1, sum(char.strip("，。") != "" for char in text))
+    items = tuple(Syllable("媽", "ma1", "ma1", "m", "a", "ㄇㄚ") for _ in range(n))
+    spans = tuple((0.25 * k, 0.25 * (k + 1)) for k in range(n))
+    t = np.arange(round(0.25 * n * sample_rate)) / sample_rate
+    yield Speech((0.2 * np.sin(2 * np.pi * 220 * t)).astype(np.float32), sample_rate, items, spans, "fake")
+
+
+def mouth_box(player):
+    """The mouth's bounding box on the window, in window pixels, with a margin."""
+    face = player._face
+    width, height = player.frame_size
+    groups = [player._poser.lip_pairs.ravel()]
+    lips = face.mask.vertices_px[np.concatenate(groups)] * [width / face.image.shape[1], height / face.image.shape[0]]
+    (x0, y0), (x1, y1) = lips.min(axis=0) - 4, lips.max(axis=0) + 4
+    return int(x0), int(y0), int(x1), int(y1)
+
+
+def mouth_pixels(player) -> np.ndarray:
+    x0, y0, x1, y1 = mouth_box(player)
+    return pygame.surfarray.array3d(player.surface)[x0:x1, y0:y1].astype(np.int16)
+
+
+def test_headless_run_speaks_scripted_text_fast_enough(face_path):
+    with live.LivePlayer([face_path], STILL, headless=True, stream=fake_stream, warm=False) as player:
+        stats = player.run(script=[(0.2, ("type", TEXT)), (0.25, ("key", "return"))], max_seconds=2.0)
+    assert stats.frames > 30
+    assert stats.utterances == 1
+    assert stats.speaking_frames > 0 and stats.mouth_open_frames > 0
+    # Capacity, from the loop's own working time (the 512 px benchmark shows the margin; shared CI is slower).
+    assert stats.render_fps >= 30, stats
+    assert stats.latencies_ms and stats.latencies_ms[0] < 1000
+
+
+def test_mouth_moves_while_speaking_and_rests_after(face_path):
+    clock = FakeClock()
+    with live.LivePlayer([face_path], STILL, headless=True, clock=clock, threaded=False, stream=fake_stream,
+                         warm=False) as player:
+        player.step()
+        rest = mouth_pixels(player)
+        player.say("你好")  # two syllables: 0.1 s lead, 0.5 s of sound
+        changed = []
+        for _ in range(40):
+            clock.now += 1 / 60
+            player.step()
+            changed.append(np.abs(mouth_pixels(player) - rest).max())
+        assert max(changed) > 40  # the lips part
+        assert not player.speaking
+        assert np.abs(mouth_pixels(player) - rest).max() <= 2  # and close again
+        stats = player.stats()
+        assert stats.mouth_open_frames > 0
+        assert stats.mouth_open_frames <= stats.speaking_frames + 6  # open only around the sound
+
+
+def test_frame_follows_audio_position(face_path, monkeypatch):
+    calls: list[float] = []
+    real = pipeline.renderer
+
+    def recording(face, timeline, settings):
+        frame_at = real(face, timeline, settings)
+
+        def wrapped(time_s):
+            calls.append(time_s)
+            return frame_at(time_s)
+
+        return wrapped
+
+    monkeypatch.setattr(pipeline, "renderer", recording)
+    clock = FakeClock()
+    with live.LivePlayer([face_path], STILL, headless=True, clock=clock, threaded=False, stream=fake_stream,
+                         warm=False, audio=False) as player:
+        player.step()
+        player.say("你好")
+        clock.now += 0.05
+        shown = player.step()  # the sound starts at this frame
+        assert calls[-1] == pytest.approx(shown) == pytest.approx(clock.now - player._start)
+        (segment,) = player._segments
+        assert segment.start_s == pytest.approx(shown)  # no output latency without a sound device
+        for dt in (0.016, 0.1, 0.25, 0.017):  # uneven steps, as when frames drop
+            clock.now += dt
+            shown = player.step()
+            assert calls[-1] == pytest.approx(shown) == pytest.approx(clock.now - player._start)
+            # The frame is made for the sound's position on the same clock.
+            assert player.audio_position() == pytest.approx(calls[-1] - segment.start_s)
+
+
+def test_streamed_pieces_play_back_to_back(face_path):
+    def two_pieces(text, voice, rate):
+        yield from fake_stream("你好", voice, rate)
+        yield from fake_stream("大家", voice, rate)
+
+    clock = FakeClock()
+    with live.LivePlayer([face_path], STILL, headless=True, clock=clock, threaded=False, stream=two_pieces,
+                         warm=False, audio=False) as player:
+        player.step()
+        player.say("你好，大家")
+        for _ in range(3):
+            clock.now += 1 / 60
+            player.step()
+        first, second = player._segments
+        assert second.start_s == pytest.approx(first.end_s)
+        keys = [key.time_s for key in player._timeline.keys]
+        assert keys == sorted(keys)
+        assert player.stats().utterances == 1
+
+
+def test_idle_is_seamless_across_chunks(face_path):
+    clock = FakeClock()
+    with live.LivePlayer([face_path], pipeline.Settings(voice="espeak"), headless=True, clock=clock, warm=False,
+                         audio=False, threaded=False) as player:
+        clock.now += 89.0  # near the end of the first idle chunk
+        player.step()
+        before = pipeline.pose_at(player._poser, player._timeline, player._now() + 0.5)
+        clock.now += 2.0  # past the margin: the idle timeline is extended
+        player.step()
+        assert player._idle.duration_s > 120
+        after = pipeline.pose_at(player._poser, player._timeline, player._now() - 1.5)
+        np.testing.assert_allclose(before, after, atol=1e-9)
+
+
+def test_keys_switch_image_toggle_overlay_and_cycle_emotions(face_path, tmp_path):
+    second = tmp_path / "second.png"
+    image, _ = pipeline.read_face(face_path)
+    import cv2
+
+    darker = (image[:, ::-1] * 0.6).astype(np.uint8)  # mirrored and darker: another picture, still a face
+    cv2.imwrite(str(second), cv2.cvtColor(np.ascontiguousarray(darker), cv2.COLOR_RGB2BGR))
+    clock = FakeClock()
+    with live.LivePlayer([face_path, str(second)], STILL, headless=True, clock=clock, threaded=False,
+                         stream=fake_stream, warm=False, audio=False) as player:
+        player.step()
+        plain = pygame.surfarray.array3d(player.surface).copy()
+        player.post_key("f1")
+        clock.now += 0.02
+        player.step()
+        assert player.overlay
+        assert np.abs(pygame.surfarray.array3d(player.surface).astype(int) - plain).max() > 100  # the mesh
+        player.post_key("m")  # the prompt is empty: M toggles too, and is not typed
+        player.post_text("m")
+        clock.now += 0.02
+        player.step()
+        assert not player.overlay and player.typed == ""
+        player.post_key("tab")
+        clock.now += 0.02
+        player.step()
+        assert player.stats().image_index == 1
+        flipped = pygame.surfarray.array3d(player.surface)
+        assert np.abs(flipped.astype(int) - plain).mean() > 20
+        player.post_key("tab")
+        player.step()
+        assert player.stats().image_index == 0
+        seen = []
+        for _ in range(len(pipeline.EMOTIONS) + 1):
+            player.post_key("f2")
+            clock.now += 0.5
+            player.step()
+            seen.append(player.stats().emotion)
+        assert seen == [*pipeline.EMOTIONS, None]
+        player.post_key("escape")
+        player.step()
+        assert not player._running
+
+
+def test_typing_backspace_paste_and_enter(face_path):
+    clock = FakeClock()
+    with live.LivePlayer([face_path], STILL, headless=True, clock=clock, threaded=False, stream=fake_stream,
+                         warm=False, audio=False) as player:
+        player.post_text("你好")
+        player.post_text("嗎")
+        player.post_key("backspace")
+        player.step()
+        assert player.typed == "你好"
+        player.paste("，大家")
+        player.step()
+        assert player.typed == "你好，大家"
+        assert player._shown(player.typed)  # drawn as text, or as pinyin without a CJK font
+        player.post_key("return")
+        clock.now += 0.02
+        player.step()
+        assert player.typed == "" and player.stats().utterances == 1
+
+
+def test_bad_text_is_shown_not_fatal(face_path):
+    with live.LivePlayer([face_path], STILL, headless=True, threaded=False, warm=False, audio=False) as player:
+        player.say("hello")  # espeak's front end refuses text with no Chinese
+        player.step()
+        player.step()
+        assert player.stats().utterances == 0
+        assert player.stats().messages
+
+
+def test_samples_are_resampled_to_the_mixer():
+    audio = np.sin(np.arange(22050) / 22050 * 2 * np.pi * 100).astype(np.float32)
+    samples = live.to_samples(audio, 22050, 48000, 2)
+    assert samples.dtype == np.int16 and samples.shape == (48000, 2)
+    assert abs(int(samples[:, 0].max()) - 32767) < 50
+
+
+def test_split_inputs(face_path):
+    assert live.split_inputs([face_path]) == ([face_path], None)
+    assert live.split_inputs([face_path, face_path, "你好"]) == ([face_path, face_path], "你好")
