@@ -152,40 +152,38 @@ def sheet(path: Path) -> None:
 
 
 def time_say(tmp: Path, voice: str = "espeak") -> None:
-    """The whole job for ~60 s of speech at 512 px, by stage."""
+    """The whole job for about a minute of speech at 512 px, by stage."""
     from skimage import data
     text = "爸爸打馬，媽媽怕。我們今天去公園散步，天氣很好，大家都很高興。" * 5
-    tracemalloc.start()
     settings = P.Settings(size=512, voice=voice)
+    P.speak("你好", voice)  # load the voice first: its start-up is not part of the job
+    tracemalloc.start()
     t0 = time.perf_counter()
     face = P.fit_face(data.astronaut(), "astronaut")
     t1 = time.perf_counter()
-    P.to_items(text)  # timed: the text stage alone
-    t2 = time.perf_counter()
-    P.speak("你好", voice)  # load the voice first: its start-up is not part of the job
+    P.to_items(text)  # the text stage alone (speak() runs it again)
     t2 = time.perf_counter()
     speech = P.pad_speech(P.speak(text, voice))
     t3 = time.perf_counter()
     timeline = P.animate(speech, settings, 0)
     t4 = time.perf_counter()
     video = P.video_of(face, speech, timeline, settings)
-    n = video.n_frames
-    t5 = time.perf_counter()
-    frames = [video.frame_at(i / 30) for i in range(0, n, 10)]
-    t6 = time.perf_counter()
-    render_s = (t6 - t5) * n / len(frames)
-    del frames
     video.save(tmp / "say.mp4")
-    t7 = time.perf_counter()
+    t5 = time.perf_counter()
     peak = tracemalloc.get_traced_memory()[1] / 1e6
-    t2 = t1 + (t2 - t1)  # text is also inside speak(); shown separately
-    print(f"say: {speech.duration_s:.1f} s of speech, {n} frames at 512 px")
-    total = t7 - t0 - (t2 - t1)
-    print(f"  total {total:.2f} s = {total / speech.duration_s:.3f} of the audio's duration")
-    for name, dt in [("fit face", t1 - t0), (f"voice ({voice}, incl. text)", t3 - t2),
-                     ("timeline", t4 - t3), ("render (frame_at, est.)", render_s),
-                     ("save = render + encode", t7 - t6), ("encode (save - render)", t7 - t6 - render_s)]:
-        print(f"  {name:28s} {dt:8.2f} s")
+    # Rendering alone, on every tenth frame, to split save() into render and encode.
+    sample = range(0, video.n_frames, 10)
+    t6 = time.perf_counter()
+    for i in sample:
+        video.frame_at(i / video.fps)
+    render_s = (time.perf_counter() - t6) * video.n_frames / len(sample)
+    job = (t1 - t0) + (t3 - t2) + (t4 - t3) + (t5 - t4)
+    print(f"say: {speech.duration_s:.1f} s of speech, {video.n_frames} frames at 512 px, voice {voice}")
+    print(f"  the job: {job:.2f} s = {job / speech.duration_s:.3f} of the audio's duration")
+    for name, dt in [("fit face", t1 - t0), ("text", t2 - t1), ("voice (incl. text)", t3 - t2),
+                     ("timeline", t4 - t3), ("save (render + encode, overlapped)", t5 - t4),
+                     ("  render alone (estimated)", render_s)]:
+        print(f"  {name:36s} {dt:8.2f} s")
     print(f"  python heap peak (tracemalloc) {peak:.0f} MB")
 
 
