@@ -166,3 +166,22 @@ def test_fit_by_points_then_say(tmp_path, astronaut_png, capsys):
     assert json.loads(mask.read_text())["source"] == "points"
     code, _, err = run(["fit", str(astronaut_png), "-o", str(mask), "--points", "1,2;3"], capsys)
     assert code == 2 and "--points" in err
+
+
+def test_say_uses_a_user_expression_pool(tmp_path, astronaut_png, capsys):
+    from imagetalk.face.mask import load_talk_mask
+    from imagetalk.pipeline import expression_pool
+
+    vertices = len(load_talk_mask().vertices)
+    pool = tmp_path / "mine.json"
+    # A user who redrew "open" as barely moving the mouth.
+    pool.write_text(json.dumps({"format": "imagetalk.expressions", "version": 1,
+                                "expressions": {"open": [[0.0, 0.001]] * vertices}}))
+    merged = expression_pool(pool)
+    assert merged.offsets["open"].max() == 0.001 and "spread" in merged.offsets
+    out = tmp_path / "mine.mp4"
+    code, _, err = run(["say", str(astronaut_png), "八", "--pool", str(pool), "-o", str(out), "--quiet"], capsys)
+    assert code == 0, err
+    pool.write_text(json.dumps({"format": "imagetalk.expressions", "expressions": {"open": [[0, 0]]}}))
+    code, _, err = run(["say", str(astronaut_png), "八", "--pool", str(pool), "-o", str(out), "--quiet"], capsys)
+    assert code == 6 and "'open'" in err

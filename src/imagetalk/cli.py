@@ -28,6 +28,7 @@ examples:
   imagetalk say face.jpg --from-timeline out.json -o again.mp4
   imagetalk pinyin "銀行長江" --json
   imagetalk play face.jpg photo2.png "你好"          a live window: type Chinese, the face answers
+  imagetalk serve                                  the web app at http://127.0.0.1:8000/
   imagetalk voices                                 which voices are installed, and their licences
   imagetalk pool build my_pool --voice neural      record every syllable, then edit any with your own
 
@@ -91,6 +92,8 @@ def _parser() -> argparse.ArgumentParser:
                              "list gives one per sentence (happy,sad:0.5)")
         command.add_argument("--ease", action="store_true", help="ease in and out between mouth key frames "
                              "instead of the paper's linear morph")
+        command.add_argument("--pool", metavar="POOL.json", help="use your own key-frame expressions (saved by the "
+                             "web app's expression editor) on top of the packaged ones")
         command.add_argument("--timeline", metavar="OUT.json", help="also write the whole timeline as JSON "
                              "(syllables, mouth keys, blinks, head curve, emotions)")
         command.add_argument("--visemes", metavar="OUT.tsv", help="also write the mouth shapes as Rhubarb Lip "
@@ -146,6 +149,13 @@ def _parser() -> argparse.ArgumentParser:
     play.add_argument("--emotion", metavar="NAME[:STRENGTH]", help="start with this emotion (F2 cycles)")
     play.add_argument("--ease", action="store_true", help="ease between mouth key frames")
     play.add_argument("--no-stdin", action="store_true", help="do not read text from the terminal")
+
+    serve = commands.add_parser("serve", help="the web app: open the page in a browser",
+                                description="Serve the web app: drop a face, type Chinese, and it talks in the "
+                                "browser; edit the mask and expressions live; download the video.")
+    serve.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1, this "
+                       "machine only)")
+    serve.add_argument("--port", type=int, default=8000, help="port (default 8000)")
 
     voices = commands.add_parser("voices", help="list the voices, whether installed, and their licences",
                                  description="List the voices: name, installed or not, sample rate, licence.")
@@ -250,6 +260,7 @@ def _run_say(args: argparse.Namespace, image_path: str, text: str | None, face_a
     settings = _settings(args)
     saved = getattr(args, "from_timeline", None)
     timeline = pipeline.load_timeline(saved) if saved else None
+    pool = pipeline.expression_pool(args.pool)
     started = time.perf_counter()
     if face_args is not None:
         pixels, name = pipeline.read_face(image_path, face_args.frame_time)
@@ -258,9 +269,9 @@ def _run_say(args: argparse.Namespace, image_path: str, text: str | None, face_a
     else:
         face = pipeline.fit_face(pipeline.read_face(image_path)[0], image_path)
     if timeline is not None:
-        video = pipeline.replay(face, timeline, settings)
+        video = pipeline.replay(face, timeline, settings, pool)
     else:
-        video = pipeline.say(face, text, settings, seed=args.seed)
+        video = pipeline.say(face, text, settings, seed=args.seed, pool=pool)
     video.save(output, progress=not args.quiet and sys.stderr.isatty())
     pipeline.write_exports(video, args.timeline, args.visemes, args.params)
     elapsed = time.perf_counter() - started
@@ -321,6 +332,14 @@ def _main(argv: Sequence[str] | None) -> int:
         images, text = split_inputs(args.inputs)
         return play(images, text, _settings(args), args.voice, seed=args.seed, fps=args.fps, size=args.size,
                     stdin=not args.no_stdin)
+    if args.command == "serve":
+        try:
+            from imagetalk.web import serve as serve_web
+        except ImportError as error:
+            raise SettingsError(f"imagetalk serve needs the web extra ({error.name} is missing): pip install "
+                                "'imagetalk[web]'") from None
+        serve_web(args.host, args.port)
+        return 0
     if args.command == "voices":
         from imagetalk.speech import list_voices
 

@@ -46,6 +46,7 @@ from imagetalk.face.mask import (
     load_expressions,
     load_fitted_mask,
     load_talk_mask,
+    load_user_expressions,
     save_fitted_mask,
 )
 from imagetalk.files import atomic_path
@@ -66,9 +67,13 @@ from imagetalk.types import (
     Timeline,
 )
 
-__all__ = ["Settings", "Face", "Video", "EMOTIONS", "read_face", "fit_face", "speak", "speak_stream", "pad_speech",
-           "animate", "Poser", "pose_at", "renderer", "say", "idle_timeline", "video_of", "replay", "load_timeline",
-           "write_exports", "items_json", "reading_line", "timeline_json", "save_mask", "save_preview"]
+__all__ = [
+    "Settings", "TimingRules", "LifeSettings", "Face", "Video", "EMOTIONS",
+    "read_face", "fit_face", "load_talk_mask", "expression_pool",
+    "speak", "speak_stream", "pad_speech", "animate", "idle_timeline",
+    "Poser", "pose_at", "renderer", "say", "video_of", "replay", "load_timeline",
+    "write_exports", "items_json", "reading_line", "timeline_json", "save_mask", "save_preview",
+]
 
 _MAX_DEFAULT_SIDE = 1920
 #: Mouth shapes that close the lips: emotions may not part the lips while these are shown.
@@ -337,9 +342,9 @@ class Poser:
     depth: np.ndarray
 
     @classmethod
-    def for_face(cls, face: Face) -> Poser:
+    def for_face(cls, face: Face, pool: ExpressionPool | None = None) -> Poser:
         generic = load_talk_mask()
-        pool = load_expressions()
+        pool = pool or load_expressions()
         upper, lower = generic.groups["inner_lip_upper"], generic.groups["inner_lip_lower"]
         moving = generic.roles == "face"
         oval = face.mask.vertices_px[list(generic.groups["face_oval"])]
@@ -390,10 +395,11 @@ def pose_at(poser: Poser, timeline: Timeline, time_s: float) -> np.ndarray:
                    timeline.seed)
 
 
-def renderer(face: Face, timeline: Timeline, settings: Settings = Settings()) -> Callable[[float], np.ndarray]:
-    """``frame_at(time_s)`` for one face and one timeline."""
+def renderer(face: Face, timeline: Timeline, settings: Settings = Settings(), pool: ExpressionPool | None = None
+             ) -> Callable[[float], np.ndarray]:
+    """``frame_at(time_s)`` for one face and one timeline (``pool``: the expressions, packaged by default)."""
     generic = load_talk_mask()
-    poser = Poser.for_face(face)
+    poser = Poser.for_face(face, pool)
     height, width = face.image.shape[:2]
     scale = 1.0
     long_side = max(width, height)
@@ -417,7 +423,7 @@ def renderer(face: Face, timeline: Timeline, settings: Settings = Settings()) ->
 
 
 def say(image: str | os.PathLike[str] | np.ndarray | Face, text: str, settings: Settings = Settings(),
-        seed: int = 0) -> Video:
+        seed: int = 0, pool: ExpressionPool | None = None) -> Video:
     """Make a face talk: the Python API in one call.
 
     Parameters
@@ -430,6 +436,8 @@ def say(image: str | os.PathLike[str] | np.ndarray | Face, text: str, settings: 
         Frame rate, size, voice, timing and life-like motion.
     seed : int
         Makes blinking and motion reproducible.
+    pool : ExpressionPool, optional
+        The key-frame expressions; the packaged ones by default (see :func:`expression_pool`).
 
     Returns
     -------
@@ -450,21 +458,29 @@ def say(image: str | os.PathLike[str] | np.ndarray | Face, text: str, settings: 
         face = fit_face(pixels, name)
     speech = pad_speech(speak(text, settings.voice, settings.rate))
     timeline = animate(speech, settings, seed)
-    return video_of(face, speech, timeline, settings)
+    return video_of(face, speech, timeline, settings, pool)
 
 
-def video_of(face: Face, speech: Speech, timeline: Timeline, settings: Settings = Settings()) -> Video:
+def video_of(face: Face, speech: Speech, timeline: Timeline, settings: Settings = Settings(),
+             pool: ExpressionPool | None = None) -> Video:
     """Put a face, its speech and its timeline together into a :class:`Video`."""
-    poser = Poser.for_face(face)
-    return Video(speech, timeline, settings.fps, renderer(face, timeline, settings),
+    poser = Poser.for_face(face, pool)
+    return Video(speech, timeline, settings.fps, renderer(face, timeline, settings, pool),
                  functools.partial(pose_at, poser, timeline), face)
 
 
-def replay(face: Face, timeline: Timeline, settings: Settings = Settings()) -> Video:
+def replay(face: Face, timeline: Timeline, settings: Settings = Settings(), pool: ExpressionPool | None = None
+           ) -> Video:
     """Re-render a saved timeline without a voice: the video has a silent sound track."""
     rate = 22050
     silence = Speech(np.zeros(round(timeline.duration_s * rate), np.float32), rate, (), (), "none")
-    return video_of(face, silence, timeline, settings)
+    return video_of(face, silence, timeline, settings, pool)
+
+
+def expression_pool(path: str | os.PathLike[str] | None = None) -> ExpressionPool:
+    """The packaged expressions, with a user's pool file (``--pool``) on top if given."""
+    base = load_expressions()
+    return base if path is None else load_user_expressions(path, base)
 
 
 def load_timeline(path: str | os.PathLike[str]) -> Timeline:

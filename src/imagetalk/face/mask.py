@@ -29,6 +29,7 @@ __all__ = [
     "load_talk_mask",
     "load_expressions",
     "load_expression_classes",
+    "load_user_expressions",
     "locate_face",
     "fit_image",
     "fit_to_landmarks",
@@ -120,6 +121,41 @@ def load_expressions() -> ExpressionPool:
     if raw.get("format") != _POOL_FORMAT:
         raise MaskFileError("the packaged expression pool is damaged; reinstall imagetalk")
     return ExpressionPool({name: np.asarray(v, dtype=np.float64) for name, v in raw["expressions"].items()})
+
+
+def load_user_expressions(path: str | os.PathLike[str], base: ExpressionPool) -> ExpressionPool:
+    """``base`` with the expressions of a user pool file (as saved by the web app's expression editor) on top.
+
+    Raises
+    ------
+    MaskFileError
+        If the file is missing, not JSON, of another format, or its offsets do
+        not match the Talk Mask's vertices or are not finite.
+    """
+    name = str(path)
+    try:
+        raw = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MaskFileError(f"expression pool {name!r} does not exist; save one from the web app's expression "
+                            "editor") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise MaskFileError(f"expression pool {name!r} is not valid JSON ({error}); save it again") from None
+    if not isinstance(raw, dict) or raw.get("format") != _POOL_FORMAT or not isinstance(raw.get("expressions"),
+                                                                                        dict):
+        raise MaskFileError(f"{name!r} is not an Image Talk expression pool (format {_POOL_FORMAT!r} with "
+                            "\"expressions\"); save one from the web app's expression editor")
+    shape = next(iter(base.offsets.values())).shape
+    merged = dict(base.offsets)
+    for key, value in raw["expressions"].items():
+        try:
+            offsets = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            offsets = np.zeros(0)
+        if offsets.shape != shape or not np.isfinite(offsets).all():
+            raise MaskFileError(f"expression {key!r} in {name!r} needs {shape[0]} finite (dx, dy) offsets; save "
+                                "the pool again")
+        merged[str(key)] = offsets
+    return ExpressionPool(merged)
 
 
 def load_expression_classes() -> dict[str, tuple[str, ...]]:

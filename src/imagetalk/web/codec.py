@@ -1,0 +1,116 @@
+"""Bytes on the wire: the per-frame vertex stream, WAV audio, and a look at uploaded images.
+
+The vertex stream is the paper's model-based coding (§1.1.3) made small for a
+browser: each frame's vertex offsets from the neutral mask, quantized to a
+quarter pixel, differenced frame to frame, laid out vertex by vertex (so each
+coordinate's slow curve sits together) and deflated. The browser inflates it
+with ``DecompressionStream("deflate")``.
+
+Layout (little endian)::
+
+    "ITWS"  u8 version=1  u8 bytes-per-value (1 or 2)  u16 vertices  u32 frames  f32 fps  f32 step_px
+    zlib stream of int8/int16 values, index ((vertex * 2 + axis) * frames + frame)
+"""
+
+from __future__ import annotations
+
+import io
+import struct
+import wave
+import zlib
+from collections.abc import Iterable
+
+import numpy as np
+
+__all__ = ["STREAM_STEP_PX", "encode_stream", "decode_stream", "wav_bytes", "sniff_image"]
+
+STREAM_STEP_PX = 0.25
+_MAGIC = b"ITWS"
+_HEADER = struct.Struct("<4sBBHIff")
+
+
+def encode_stream(offsets_px: Iterable[np.ndarray], fps: int, step_px: float = STREAM_STEP_PX) -> bytes:
+    """Per-frame (V, 2) offsets in pixels to the compact ``ITWS`` stream."""
+    frames = [np.asarray(frame, dtype=np.float64) for frame in offsets_px]
+    if not frames:
+        raise ValueError("no frames to encode")
+    quantized = np.round(np.stack(frames) / step_px).astype(np.int32)  # (F, V, 2)
+    delta = np.diff(quantized, axis=0, prepend=np.zeros_like(quantized[:1]))
+    planar = np.ascontiguousarray(delta.transpose(1, 2, 0))  # (V, 2, F)
+    width = 1 if np.abs(planar).max(initial=0) <= 127 else 2
+    values = planar.astype("<i1" if width == 1 else "<i2")
+    count, vertices = quantized.shape[:2]
+    header = _HEADER.pack(_MAGIC, 1, width, vertices, count, float(fps), float(step_px))
+    return header + zlib.compress(values.tobytes(), 6)
+
+
+def decode_stream(data: bytes) -> tuple[float, np.ndarray]:
+    """The inverse of :func:`encode_stream`: ``(fps, (F, V, 2) offsets in pixels)`` (for tests and tools)."""
+    magic, _version, width, vertices, count, fps, step = _HEADER.unpack_from(data)
+    if magic != _MAGIC:
+        raise ValueError("not an ITWS stream")
+    raw = np.frombuffer(zlib.decompress(data[_HEADER.size:]), dtype="<i1" if width == 1 else "<i2")
+    planar = raw.astype(np.int32).reshape(vertices, 2, count)
+    return fps, np.cumsum(planar, axis=2).transpose(2, 0, 1) * step
+
+
+def wav_bytes(audio: np.ndarray, sample_rate: int) -> bytes:
+    """Mono float samples in [-1, 1] as a 16-bit PCM WAV file."""
+    pcm = (np.clip(np.asarray(audio, dtype=np.float32), -1.0, 1.0) * 32767.0).round().astype("<i2")
+    buffer = io.BytesIO()
+    with wave.open(buffer, "wb") as out:
+        out.setnchannels(1)
+        out.setsampwidth(2)
+        out.setframerate(int(sample_rate))
+        out.writeframes(pcm.tobytes())
+    return buffer.getvalue()
+
+
+def _jpeg_size(data: bytes) -> tuple[int, int] | None:
+    index = 2
+    while index + 9 < len(data):
+        if data[index] != 0xFF:
+            index += 1
+            continue
+        marker = data[index + 1]
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7 or marker == 0xFF:
+            index += 1 if marker == 0xFF else 2
+            continue
+        (length,) = struct.unpack(">H", data[index + 2:index + 4])
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            height, width = struct.unpack(">HH", data[index + 5:index + 9])
+            return width, height
+        index += 2 + length
+    return None
+
+
+def sniff_image(data: bytes) -> tuple[str, tuple[int, int] | None]:
+    """The image format by its first bytes, and its size where the header tells it cheaply.
+
+    Returns ``("", None)`` for anything that is not PNG, JPEG, GIF, WebP or BMP.
+    The size is read before decoding, so a small file claiming a huge picture
+    (a decompression bomb) is refused without allocating it.
+    """
+    if data.startswith(b"\x89PNG\r\n\x1a\n") and len(data) >= 24:
+        return "png", struct.unpack(">II", data[16:24])
+    if data.startswith(b"\xff\xd8\xff"):
+        return "jpeg", _jpeg_size(data)
+    if data[:6] in (b"GIF87a", b"GIF89a") and len(data) >= 10:
+        return "gif", struct.unpack("<HH", data[6:10])
+    if data[:4] == b"RIFF" and data[8:12] == b"WEBP" and len(data) >= 30:
+        chunk = data[12:16]
+        if chunk == b"VP8X":
+            width = 1 + int.from_bytes(data[24:27], "little")
+            height = 1 + int.from_bytes(data[27:30], "little")
+            return "webp", (width, height)
+        if chunk == b"VP8 ":
+            width, height = struct.unpack("<HH", data[26:30])
+            return "webp", (width & 0x3FFF, height & 0x3FFF)
+        if chunk == b"VP8L":
+            bits = int.from_bytes(data[21:25], "little")
+            return "webp", ((bits & 0x3FFF) + 1, ((bits >> 14) & 0x3FFF) + 1)
+        return "webp", None
+    if data[:2] == b"BM" and len(data) >= 26:
+        width, height = struct.unpack("<ii", data[18:26])
+        return "bmp", (abs(width), abs(height))
+    return "", None

@@ -1,0 +1,111 @@
+"""Per-user state of the web app, kept apart, expired and cleaned up.
+
+A session is created when a face is uploaded and is named by a random id
+(128 bits), never by anything the user typed. Sessions idle for longer than
+``idle_s`` are dropped, and when there are more than ``max_sessions`` the
+least recently used goes first.
+"""
+
+from __future__ import annotations
+
+import secrets
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from imagetalk.pipeline import Face, Poser
+from imagetalk.types import Speech, Timeline
+
+__all__ = ["Session", "SessionStore", "Utterance"]
+
+_MAX_UNDO = 100
+_MAX_UTTERANCES = 3
+
+
+@dataclass
+class Utterance:
+    """What was spoken, kept so that the MP4 download shows exactly what the page showed."""
+
+    speech: Speech
+    timeline: Timeline
+    settings: Any
+
+
+@dataclass
+class Session:
+    """One user's face, its automatic fit, the undo history and the user's edited expressions."""
+
+    id: str
+    face: Face
+    auto_mask: Any
+    history: list[Any] = field(default_factory=list)
+    user_expressions: dict[str, np.ndarray] = field(default_factory=dict)
+    utterances: OrderedDict[str, Utterance] = field(default_factory=OrderedDict)
+    image_png: bytes = b""
+    lock: threading.RLock = field(default_factory=threading.RLock)
+    last_used: float = field(default_factory=time.monotonic)
+    _poser: Poser | None = None
+
+    @property
+    def poser(self) -> Poser:
+        """The pose-maker for the current mask, computed once per mask."""
+        if self._poser is None or self._poser.face is not self.face:
+            self._poser = Poser.for_face(self.face)
+        return self._poser
+
+    def set_mask(self, mask: Any) -> None:
+        """Make ``mask`` current; the previous one goes on the undo stack."""
+        self.history.append(self.face.mask)
+        del self.history[:-_MAX_UNDO]
+        self.face = Face(self.face.image, mask)
+
+    def undo(self) -> bool:
+        if not self.history:
+            return False
+        self.face = Face(self.face.image, self.history.pop())
+        return True
+
+    def remember(self, key: str, utterance: Utterance) -> None:
+        self.utterances[key] = utterance
+        while len(self.utterances) > _MAX_UTTERANCES:
+            self.utterances.popitem(last=False)
+
+
+class SessionStore:
+    """Sessions by random id, least recently used first out."""
+
+    def __init__(self, max_sessions: int = 8, idle_s: float = 30 * 60) -> None:
+        self.max_sessions = max_sessions
+        self.idle_s = idle_s
+        self._sessions: OrderedDict[str, Session] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def __len__(self) -> int:
+        return len(self._sessions)
+
+    def create(self, face: Face, image_png: bytes) -> Session:
+        session = Session(secrets.token_urlsafe(16), face, face.mask, image_png=image_png)
+        with self._lock:
+            self._expire()
+            self._sessions[session.id] = session
+            while len(self._sessions) > self.max_sessions:
+                self._sessions.popitem(last=False)
+        return session
+
+    def get(self, session_id: str) -> Session | None:
+        with self._lock:
+            self._expire()
+            session = self._sessions.get(session_id)
+            if session is not None:
+                session.last_used = time.monotonic()
+                self._sessions.move_to_end(session_id)
+            return session
+
+    def _expire(self) -> None:
+        cutoff = time.monotonic() - self.idle_s
+        for key in [key for key, session in self._sessions.items() if session.last_used < cutoff]:
+            del self._sessions[key]

@@ -1,0 +1,262 @@
+"""The web app's server (``imagetalk serve``): protocol, editing, limits and safety, through FastAPI's TestClient."""
+
+from __future__ import annotations
+
+import io
+import json
+import re
+import struct
+import time
+import wave
+import zlib
+
+import numpy as np
+import pytest
+
+pytest.importorskip("fastapi")
+pytest.importorskip("httpx")
+pytest.importorskip("multipart")
+
+import cv2  # noqa: E402
+from fastapi.testclient import TestClient  # noqa: E402
+
+from imagetalk import pipeline  # noqa: E402
+from imagetalk.face.edit import drag_fitted, drag_with_force, fitted_box, move_box  # noqa: E402
+from imagetalk.face.mask import expression_to_image, load_fitted_mask, load_talk_mask  # noqa: E402
+from imagetalk.web.app import STATIC, create_app  # noqa: E402
+from imagetalk.web.codec import STREAM_STEP_PX, decode_stream, encode_stream, sniff_image  # noqa: E402
+
+MASK = load_talk_mask()
+TEXT = "你好，今天天氣很好。"
+
+
+@pytest.fixture(scope="module")
+def png_bytes(astronaut) -> bytes:
+    ok, data = cv2.imencode(".png", cv2.cvtColor(astronaut, cv2.COLOR_RGB2BGR))
+    assert ok
+    return data.tobytes()
+
+
+@pytest.fixture(scope="module")
+def client() -> TestClient:
+    with TestClient(create_app(max_sessions=4)) as test_client:
+        yield test_client
+
+
+@pytest.fixture(scope="module")
+def session(client, png_bytes) -> dict:
+    response = client.post("/api/face", files={"file": ("whatever.txt", png_bytes, "text/plain")})
+    assert response.status_code == 200, response.text
+    return response.json()
+
+
+def _speak(client, sid, **extra):
+    body = {"text": TEXT, "voice": "espeak", **extra}
+    return client.post(f"/api/s/{sid}/speak", json=body)
+
+
+def test_page_has_a_strict_content_security_policy_and_no_inline_code(client):
+    response = client.get("/")
+    assert response.status_code == 200
+    policy = response.headers["content-security-policy"]
+    assert "default-src 'self'" in policy and "unsafe-inline" not in policy and "unsafe-eval" not in policy
+    assert response.headers["x-content-type-options"] == "nosniff"
+    html = response.text
+    assert not re.search(r"<script(?![^>]*\bsrc=)", html), "inline script"
+    assert "<style" not in html and " style=" not in html and not re.search(r"\son[a-z]+=", html)
+    assert "http://" not in html and "https://" not in html, "everything must be local (no CDN)"
+    for name in ("app.js", "style.css"):
+        static = client.get(f"/static/{name}")
+        assert static.status_code == 200 and static.headers["x-content-type-options"] == "nosniff"
+    script = (STATIC / "app.js").read_text(encoding="utf-8")
+    assert "https://" not in script and "http://" not in script and "eval(" not in script
+
+
+def test_upload_fits_the_mask_and_serves_the_image_once(client, session, astronaut):
+    assert len(session["session"]) >= 20  # a random id
+    assert (session["width"], session["height"]) == (512, 512)
+    assert np.asarray(session["mask"]["vertices"]).shape == (len(MASK.vertices), 2)
+    assert "open" in session["expressions"]["mouth"] and "happy" in session["expressions"]["emotion"]
+    image = client.get(f"/api/s/{session['session']}/image.png")
+    decoded = cv2.cvtColor(cv2.imdecode(np.frombuffer(image.content, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    assert np.array_equal(decoded, astronaut)
+    info = client.get("/api/info").json()
+    assert len(info["triangles"]) == len(MASK.triangles) and "inner_lip_upper" in info["groups"]
+
+
+def test_speak_sends_wav_and_a_small_vertex_stream_equal_to_the_pipelines_pose(client, session):
+    response = _speak(client, session["session"], jitter=0.0)
+    assert response.status_code == 200, response.text
+    body = response.json()
+    import base64
+
+    with wave.open(io.BytesIO(base64.b64decode(body["audio"]))) as audio:
+        seconds = audio.getnframes() / audio.getframerate()
+    assert seconds == pytest.approx(body["duration"], abs=0.01)
+    fps, offsets = decode_stream(base64.b64decode(body["stream"]))
+    assert fps == 30 and abs(len(offsets) - seconds * 30) <= 1
+    assert body["stream_bytes"] * 8 / seconds < 40_000  # a few tens of kbit/s at most, far below the MP4
+    mouth = list(MASK.groups["inner_lip_lower"])
+    assert np.abs(offsets[:, mouth, 1]).max() > 1.0, "the lower lip moves while speaking"
+    assert offsets[:, MASK.roles != "face"].max() == 0.0, "the guard ring stays"
+
+
+def test_the_stream_codec_round_trips_to_a_quarter_pixel():
+    rng = np.random.default_rng(1)
+    frames = np.cumsum(rng.normal(0, 0.7, (40, 174, 2)), axis=0)
+    fps, back = decode_stream(encode_stream(frames, 25))
+    assert fps == 25 and np.abs(back - frames).max() <= STREAM_STEP_PX / 2 + 1e-9
+    wide = np.zeros((3, 4, 2))
+    wide[1] = 300.0
+    assert np.allclose(decode_stream(encode_stream(wide, 30))[1], wide)
+
+
+def test_idle_stream_and_video_download(client, session):
+    sid = session["session"]
+    idle = client.post(f"/api/s/{sid}/idle", json={"voice": "espeak", "emotion": "happy", "strength": 0.5})
+    assert idle.status_code == 200 and idle.json()["duration"] == pytest.approx(10.0)
+    utterance = client.post(f"/api/s/{sid}/speak", json={"text": "你好", "voice": "espeak"}).json()
+    video = client.post(f"/api/s/{sid}/video", json={"utt": utterance["utt"]})
+    assert video.status_code == 200 and video.headers["content-type"] == "video/mp4"
+    assert video.content[4:8] == b"ftyp"
+    gone = client.post(f"/api/s/{sid}/video", json={"utt": "nope"})
+    assert gone.status_code == 404 and "Speak" in gone.json()["error"]
+
+
+@pytest.mark.parametrize("body, status, words", [
+    ({"text": "字" * 2001, "voice": "espeak"}, 422, "text"),
+    ({"text": "   ", "voice": "espeak"}, 400, "text"),
+    ({"text": "你好", "voice": "festival"}, 422, "voice"),
+    ({"text": "你好", "voice": "espeak", "emotion": "bored"}, 400, "emotion"),
+    ({"text": "你好", "voice": "espeak", "head": 9}, 422, "head"),
+    ({"text": "你好", "voice": "espeak", "path": "/etc/passwd"}, 422, "path"),
+])
+def test_bad_requests_answer_one_line_json_errors(client, session, body, status, words):
+    response = client.post(f"/api/s/{session['session']}/speak", json=body)
+    assert response.status_code == status
+    message = response.json()["error"]
+    assert words in message and "\n" not in message
+
+
+def test_uploads_are_checked_by_content_and_size(client, png_bytes):
+    not_image = client.post("/api/face", files={"file": ("face.png", b"<html>hello</html>", "image/png")})
+    assert not_image.status_code == 415 and "image" in not_image.json()["error"]
+    assert client.post("/api/face", files={"file": ("a.png", b"", "image/png")}).status_code == 400
+    truncated = client.post("/api/face", files={"file": ("a.png", png_bytes[:200], "image/png")})
+    assert truncated.status_code == 400 and "uploaded image" in truncated.json()["error"]
+    assert "/tmp" not in truncated.json()["error"]
+    # A tiny file claiming a 9000-pixel picture is refused before decoding (no decompression bomb).
+    header = b"\x89PNG\r\n\x1a\n" + struct.pack(">I", 13) + b"IHDR" + struct.pack(">IIBBBBB", 9000, 100, 8, 2, 0, 0, 0)
+    bomb = header + struct.pack(">I", zlib.crc32(header[12:])) + b"\0" * 64
+    assert sniff_image(bomb) == ("png", (9000, 100))
+    refused = client.post("/api/face", files={"file": ("a.png", bomb, "image/png")})
+    assert refused.status_code == 413 and "8000" in refused.json()["error"]
+    big = client.post("/api/face", files={"file": ("a.png", b"\0" * (21 * 1024 * 1024), "image/png")})
+    assert big.status_code == 413 and "20 MB" in big.json()["error"]
+    chunked = client.post("/api/face", content=(b"\0" * (1 << 20) for _ in range(22)),
+                          headers={"content-type": "multipart/form-data; boundary=x"})
+    assert chunked.status_code == 413 and "20 MB" in chunked.json()["error"]
+    assert chunked.headers["content-security-policy"].startswith("default-src 'self'")
+
+
+def test_sessions_are_apart_expire_and_are_evicted_least_recently_used(png_bytes):
+    with TestClient(create_app(max_sessions=2, idle_s=0.5)) as test_client:
+        ids = [test_client.post("/api/face", files={"file": ("a.png", png_bytes)}).json()["session"] for _ in range(2)]
+        assert ids[0] != ids[1]
+        test_client.post(f"/api/s/{ids[0]}/mask/box", json={"x": 100, "y": 60, "w": 200, "h": 260, "commit": True})
+        assert test_client.get(f"/api/s/{ids[0]}/mask").json()["undo"] == 1
+        assert test_client.get(f"/api/s/{ids[1]}/mask").json()["undo"] == 0  # the other user's face is untouched
+        test_client.get(f"/api/s/{ids[0]}/mask")  # ids[1] is now the least recently used
+        third = test_client.post("/api/face", files={"file": ("a.png", png_bytes)}).json()["session"]
+        missing = test_client.get(f"/api/s/{ids[1]}/mask")
+        assert missing.status_code == 404 and "choose the image again" in missing.json()["error"]
+        time.sleep(0.6)
+        assert test_client.get(f"/api/s/{third}/mask").status_code == 404
+    assert TestClient(create_app()).get("/static/../pyproject.toml").status_code == 404
+
+
+def test_drag_with_force_follows_figure_7_and_undo_and_reset(client, png_bytes):
+    sid = client.post("/api/face", files={"file": ("a.png", png_bytes)}).json()["session"]
+    auto = pipeline.fit_face(cv2.cvtColor(cv2.imdecode(np.frombuffer(png_bytes, np.uint8), 1), cv2.COLOR_BGR2RGB)).mask
+    corner = MASK.groups["mouth_corners"][0]
+    target = tuple(auto.vertices_px[corner] + [-6.0, 4.0])
+    preview = client.post(f"/api/s/{sid}/mask/drag", json={"index": corner, "x": target[0], "y": target[1]})
+    assert preview.json()["preview"] and client.get(f"/api/s/{sid}/mask").json()["undo"] == 0
+    body = client.post(f"/api/s/{sid}/mask/drag",
+                       json={"index": corner, "x": target[0], "y": target[1], "force": True, "commit": True}).json()
+    expected = drag_fitted(auto, MASK, corner, target, force=True)
+    assert np.allclose(body["vertices"], expected.vertices_px, atol=1e-3)
+    # The rule itself, in the face's own axes: each coordinate keeps its ratio to the box side beyond it.
+    rotation = np.array([[np.cos(auto.angle_rad), np.sin(auto.angle_rad)], [-np.sin(auto.angle_rad),
+                                                                              np.cos(auto.angle_rad)]])
+    local = auto.vertices_px @ rotation.T
+    rule = drag_with_force(local, fitted_box(auto), corner, rotation @ np.asarray(target), MASK.roles == "face")
+    assert np.allclose(np.asarray(body["vertices"]) @ rotation.T, rule, atol=1e-3)
+    plain = client.post(f"/api/s/{sid}/mask/drag",
+                        json={"index": corner, "x": target[0] + 1, "y": target[1] - 1, "force": False,
+                              "commit": True}).json()
+    moved = np.flatnonzero(np.abs(np.asarray(plain["vertices"]) - np.asarray(body["vertices"])).max(axis=1) > 1e-6)
+    assert moved.tolist() == [corner]
+    guard = int(np.flatnonzero(MASK.roles == "guard")[0])
+    refused = client.post(f"/api/s/{sid}/mask/drag", json={"index": guard, "x": 1, "y": 1, "commit": True})
+    assert refused.status_code == 400 and "face vertex" in refused.json()["error"]
+    assert np.allclose(client.post(f"/api/s/{sid}/mask/undo").json()["vertices"], body["vertices"], atol=1e-3)
+    reset = client.post(f"/api/s/{sid}/mask/reset").json()
+    assert np.allclose(reset["vertices"], auto.vertices_px, atol=1e-3)
+
+
+def test_box_move_and_mask_file_round_trip(client, session, tmp_path):
+    sid = session["session"]
+    before = client.get(f"/api/s/{sid}/mask.json").json()
+    box = [before["base"][0] * 512 + 10, before["base"][1] * 512 - 5, before["size"][0] * 512 * 1.1,
+           before["size"][1] * 512]
+    body = client.post(f"/api/s/{sid}/mask/box", json=dict(zip("xywh", box, strict=True), commit=True)).json()
+    path = tmp_path / "before.json"
+    path.write_text(json.dumps(before))
+    original = load_fitted_mask(path, MASK, (512, 512))
+    assert np.allclose(body["vertices"], move_box(original, tuple(body["box"])).vertices_px,
+                       atol=1e-3)
+    saved = client.get(f"/api/s/{sid}/mask.json")
+    assert saved.headers["content-disposition"].startswith("attachment")
+    assert np.allclose(saved.json()["vertices"], body["vertices"], atol=1e-3)
+    loaded = client.post(f"/api/s/{sid}/mask.json", files={"file": ("m.json", json.dumps(before).encode())})
+    assert np.allclose(loaded.json()["vertices"], before["vertices"], atol=1e-6)
+    broken = client.post(f"/api/s/{sid}/mask.json", files={"file": ("m.json", b"{not json")})
+    assert broken.status_code == 400 and "uploaded mask" in broken.json()["error"]
+    assert "/tmp" not in broken.json()["error"]
+
+
+def test_expression_editor_saves_offsets_in_mask_coordinates(client, png_bytes):
+    sid = client.post("/api/face", files={"file": ("a.png", png_bytes)}).json()["session"]
+    shown = np.asarray(client.get(f"/api/s/{sid}/expression/open").json()["vertices"])
+    lip = MASK.groups["inner_lip_lower"][len(MASK.groups["inner_lip_lower"]) // 2]
+    edited = shown.copy()
+    edited[lip] += [0.0, 5.0]
+    saved = client.post(f"/api/s/{sid}/expression/open", json={"vertices": edited.tolist()})
+    assert saved.status_code == 200 and saved.json()["pool"] == ["open"]
+    assert np.allclose(saved.json()["vertices"], edited, atol=1e-2)
+    pool = client.get(f"/api/s/{sid}/pool.json").json()
+    assert pool["format"] == "imagetalk.expressions" and list(pool["expressions"]) == ["open"]
+    mask = pipeline.fit_face(cv2.cvtColor(cv2.imdecode(np.frombuffer(png_bytes, np.uint8), 1),
+                                          cv2.COLOR_BGR2RGB)).mask
+    packaged = pipeline.Poser.for_face(pipeline.Face(np.zeros((2, 2, 3), np.uint8), mask)).pool.offsets["open"]
+    change = np.asarray(pool["expressions"]["open"]) - packaged
+    assert np.abs(np.delete(change, lip, axis=0)).max() < 1e-6
+    assert np.allclose(expression_to_image(mask, change)[lip] - mask.vertices_px[lip], [0, 5], atol=1e-3)
+    assert client.get(f"/api/s/{sid}/expression/nonsense").status_code == 404
+    wrong = client.post(f"/api/s/{sid}/expression/open", json={"vertices": [[0, 0]]})
+    assert wrong.status_code == 400 and "vertices" in wrong.json()["error"]
+
+
+def test_serve_refuses_a_busy_or_bad_port_in_one_line():
+    import socket
+
+    from imagetalk.errors import SettingsError
+    from imagetalk.web import serve
+
+    with socket.create_server(("127.0.0.1", 0)) as busy:
+        port = busy.getsockname()[1]
+        with pytest.raises(SettingsError, match="choose another --port"):
+            serve("127.0.0.1", port)
+    with pytest.raises(SettingsError, match="out of range"):
+        serve("127.0.0.1", 70000)

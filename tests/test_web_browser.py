@@ -1,0 +1,221 @@
+"""The web page in a real browser: Debian's headless Chromium driven by Playwright.
+
+Skipped cleanly where /usr/bin/chromium, Playwright or the web extras are missing. Screenshots go to
+docs/web_*.png.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import socket
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("fastapi")
+uvicorn = pytest.importorskip("uvicorn")
+sync_api = pytest.importorskip("playwright.sync_api")
+
+from imagetalk import pipeline  # noqa: E402
+from imagetalk.face.edit import drag_fitted, move_box  # noqa: E402
+from imagetalk.face.mask import load_talk_mask  # noqa: E402
+from imagetalk.web.app import create_app, warm_up  # noqa: E402
+
+pytestmark = pytest.mark.slow
+
+CHROMIUM = "/usr/bin/chromium"
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+MASK = load_talk_mask()
+ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-component-update", "--disable-sync",
+        "--no-first-run", "--autoplay-policy=no-user-gesture-required",
+        # WebGL without a GPU: Chromium's software rasterizer.
+        "--enable-unsafe-swiftshader", "--use-angle=swiftshader"]
+
+
+@pytest.fixture(scope="module")
+def server():
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    app = create_app()
+    warm_up(("espeak",))
+    instance = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=instance.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20
+    while not instance.started:
+        assert time.monotonic() < deadline, "the server did not start"
+        time.sleep(0.05)
+    yield f"http://127.0.0.1:{port}", app
+    instance.should_exit = True
+    thread.join(10)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    if not Path(CHROMIUM).exists() and not shutil.which("chromium"):
+        pytest.skip("Chromium is not installed (apt-get install -y chromium)")
+    with sync_api.sync_playwright() as playwright:
+        try:
+            instance = playwright.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        except sync_api.Error as error:
+            pytest.skip(f"Chromium does not start here: {str(error).splitlines()[0]}")
+        yield instance
+        instance.close()
+
+
+@pytest.fixture()
+def page(browser, server, astronaut_png):
+    url, _app = server
+    context = browser.new_context(viewport={"width": 1280, "height": 900})
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.goto(url + "/")
+    page.wait_for_function("() => window.imagetalk.ready === true", timeout=60000)
+    page.set_input_files("#file", str(astronaut_png))
+    page.wait_for_function("() => window.imagetalk.idle !== null && window.imagetalk.frames > 3", timeout=60000)
+    yield page
+    assert not errors, errors
+    context.close()
+
+
+def _mouth_pixels(page) -> np.ndarray:
+    """The drawn mouth region (from the WebGL canvas, copied into a 2D canvas), as an array."""
+    values = page.evaluate("""() => {
+        const s = window.imagetalk, g = s.info.groups, v = s.neutral, ids = g.outer_lip_upper.concat(g.outer_lip_lower);
+        const xs = ids.map((i) => v[2 * i] * s.scale), ys = ids.map((i) => v[2 * i + 1] * s.scale);
+        const x = Math.floor(Math.min(...xs)) - 2, y = Math.floor(Math.min(...ys)) - 2;
+        const w = Math.ceil(Math.max(...xs)) + 2 - x, h = Math.ceil(Math.max(...ys)) + 6 - y;
+        const copy = document.createElement("canvas"); copy.width = w; copy.height = h;
+        const ctx = copy.getContext("2d"); ctx.drawImage(document.getElementById("gl"), -x, -y);
+        return Array.from(ctx.getImageData(0, 0, w, h).data);
+    }""")
+    return np.asarray(values, dtype=np.float64)
+
+
+def test_the_face_talks_with_sound_and_its_mouth_moves(page):
+    assert page.evaluate("() => window.imagetalk.renderer.kind") == "webgl"
+    for name in ("voice", "emotion"):
+        assert page.locator(f"#{name} option").count() >= 2
+    page.select_option("#voice", "espeak")
+    page.uncheck("#blink")
+    page.uncheck("#show-mask")
+    for name in ("jitter", "head"):
+        page.eval_on_selector(f"#{name}", "(e) => { e.value = '0'; e.dispatchEvent(new Event('change')); }")
+    time.sleep(1.0)  # the new still idle stream
+    still = [_mouth_pixels(page) for _ in range(2)]
+    assert np.abs(still[0] - still[1]).max() <= 2, "with blink, head and jitter off the idle mouth stays still"
+    page.fill("#text", "八百標兵奔北坡，炮兵並排北邊跑。")
+    page.press("#text", "Enter")  # Enter speaks
+    page.wait_for_function("() => window.imagetalk.speaking", timeout=30000)
+    duration = page.evaluate("() => window.imagetalk.speech.duration")
+    samples, times = [], []
+    for _ in range(10):
+        samples.append(_mouth_pixels(page))
+        times.append(page.evaluate("() => document.getElementById('audio').currentTime"))
+        time.sleep(0.12)
+    page.screenshot(path=str(DOCS / "web_talking.png"))
+    changes = [np.abs(a - b).mean() for a, b in zip(samples, samples[1:], strict=False)]
+    assert max(changes) > 3.0, f"the mouth region should change while speaking: {changes}"
+    assert sum(change > 1.0 for change in changes) >= 3
+    assert times == sorted(times) and times[-1] - times[0] > 0.6, times
+    page.wait_for_function("() => !window.imagetalk.speaking", timeout=30000)
+    played = page.evaluate("() => document.getElementById('audio').currentTime")
+    assert played == pytest.approx(duration, abs=0.15)
+    status = page.text_content("#status")
+    assert "first sound and motion after" in status
+
+
+def test_bad_input_shows_a_readable_message(page, tmp_path):
+    bad = tmp_path / "face.png"
+    bad.write_text("not an image at all")
+    page.set_input_files("#file", str(bad))
+    page.wait_for_selector("#error:not([hidden])")
+    assert "not a PNG, JPEG" in page.text_content("#error")
+    assert page.evaluate("() => window.imagetalk.frames > 0")  # the old face is still drawn
+
+
+def test_dragging_the_box_and_a_vertex_saves_the_figure_7_mask(page, server, astronaut):
+    _url, app = server
+    page.check("#edit-mask")
+    page.check("#force")
+    sid = page.evaluate("() => window.imagetalk.sid")
+    session = app.state.sessions.get(sid)
+    auto = session.face.mask
+    rect = page.locator("#overlay").bounding_box()
+    scale = page.evaluate("() => window.imagetalk.scale")
+
+    def screen(point):
+        return rect["x"] + point[0] * scale, rect["y"] + point[1] * scale
+
+    # Drag the box by a point inside it that is far from every vertex.
+    x, y, w, h = page.evaluate("() => window.imagetalk.box")
+    angle = auto.angle_rad
+    rotate = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
+    candidates = [rotate @ [x + w * u, y + h * v] for u in np.linspace(0.1, 0.9, 17) for v in np.linspace(0.1, 0.9, 17)]
+    face = auto.vertices_px[MASK.roles == "face"]
+    grab = max(candidates, key=lambda p: np.min(np.linalg.norm(face - p, axis=1)))
+    shift = np.array([12.0, -7.0])
+    page.mouse.move(*screen(grab))
+    page.mouse.down()
+    for step in (0.3, 0.6, 1.0):
+        page.mouse.move(*screen(grab + step * shift))
+    page.mouse.up()
+    page.wait_for_function("() => window.imagetalk.undo === 1", timeout=10000)
+    dq = rotate.T @ shift
+    boxed = move_box(auto, (x + dq[0], y + dq[1], w, h))
+    assert np.allclose(session.face.mask.vertices_px, boxed.vertices_px, atol=1e-3)
+
+    # Drag a mouth corner with force: the saved mask follows drag_with_force (paper Figure 7).
+    corner = MASK.groups["mouth_corners"][1]
+    start = boxed.vertices_px[corner]
+    target = start + [5.0, 3.0]
+    page.mouse.move(*screen(start))
+    page.mouse.down()
+    page.mouse.move(*screen(start + [2.0, 1.0]))
+    page.mouse.move(*screen(target))
+    time.sleep(0.3)
+    page.screenshot(path=str(DOCS / "web_editor.png"))
+    page.mouse.up()
+    page.wait_for_function("() => window.imagetalk.undo === 2", timeout=10000)
+    expected = drag_fitted(boxed, MASK, corner, tuple(target), force=True)
+    saved = page.evaluate("""async () => (await (await fetch(`/api/s/${window.imagetalk.sid}/mask.json`)).json())""")
+    assert np.allclose(saved["vertices"], expected.vertices_px, atol=1e-3)
+    moved = np.abs(np.asarray(saved["vertices"]) - boxed.vertices_px).max(axis=1) > 1e-6
+    assert moved.sum() > 10, "drag with force moves the neighbours too"
+    assert not moved[MASK.roles == "guard"].any()
+    # The face keeps moving (idle stream) while it is edited.
+    first = page.evaluate("() => Array.from(window.imagetalk.shown || [])")
+    time.sleep(0.4)
+    assert first != page.evaluate("() => Array.from(window.imagetalk.shown || [])")
+    page.click("#undo")
+    page.wait_for_function("() => window.imagetalk.undo === 1", timeout=10000)
+    assert np.allclose(session.face.mask.vertices_px, boxed.vertices_px, atol=1e-3)
+    page.click("#reset")
+    page.wait_for_function("() => window.imagetalk.undo === 2", timeout=10000)
+    assert np.allclose(session.face.mask.vertices_px, pipeline.fit_face(astronaut).mask.vertices_px, atol=1e-3)
+
+
+def test_expression_editor_live_and_saved(page):
+    page.check("#edit-expr")
+    page.wait_for_function("() => window.imagetalk.expr !== null", timeout=10000)
+    lip = MASK.groups["inner_lip_lower"][len(MASK.groups["inner_lip_lower"]) // 2]
+    before = page.evaluate(f"() => [window.imagetalk.expr[{2 * lip}], window.imagetalk.expr[{2 * lip + 1}]]")
+    rect = page.locator("#overlay").bounding_box()
+    scale = page.evaluate("() => window.imagetalk.scale")
+    page.mouse.move(rect["x"] + before[0] * scale, rect["y"] + before[1] * scale)
+    page.mouse.down()
+    page.mouse.move(rect["x"] + before[0] * scale, rect["y"] + (before[1] + 6) * scale)
+    page.mouse.up()
+    after = page.evaluate(f"() => [window.imagetalk.expr[{2 * lip}], window.imagetalk.expr[{2 * lip + 1}]]")
+    assert after[1] == pytest.approx(before[1] + 6, abs=0.01)
+    page.click("#save-expr")
+    page.wait_for_function("() => !document.getElementById('download-pool').disabled", timeout=10000)
+    page.screenshot(path=str(DOCS / "web_expression.png"))
+    pool = page.evaluate("""async () => (await (await fetch(`/api/s/${window.imagetalk.sid}/pool.json`)).json())""")
+    assert list(pool["expressions"]) == ["open"]
