@@ -7,14 +7,16 @@ Shared by every stage that writes (like :mod:`imagetalk.types` and
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
-from imagetalk.errors import OutputError
+from imagetalk.errors import ImageTalkError, OutputError
 
-__all__ = ["atomic_path"]
+__all__ = ["atomic_path", "read_json"]
 
 
 @contextlib.contextmanager
@@ -61,3 +63,27 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     except BaseException:
         temp.unlink(missing_ok=True)
         raise
+
+
+def read_json(path: str | os.PathLike[str], error: type[ImageTalkError], what: str, missing_fix: str,
+              invalid_fix: str) -> Any:
+    """Parse a JSON file, or raise ``error`` with a one-line message naming the file and the fix.
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+    error : ImageTalkError subclass
+        What to raise.
+    what : str
+        What the file is, for the message: ``"mask file"``, ``"timeline"`` ...
+    missing_fix, invalid_fix : str
+        What to do if the file is missing, or is not readable JSON.
+    """
+    name = str(path)
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise error(f"{what} {name!r} does not exist; {missing_fix}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as failure:
+        raise error(f"{what} {name!r} is not valid JSON ({failure}); {invalid_fix}") from None

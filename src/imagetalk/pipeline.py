@@ -49,7 +49,7 @@ from imagetalk.face.mask import (
     load_user_expressions,
     save_fitted_mask,
 )
-from imagetalk.files import atomic_path
+from imagetalk.files import atomic_path, read_json
 from imagetalk.media.image import is_video, load_image, video_frames, write_png
 from imagetalk.media.video import frame_count, write_mp4
 from imagetalk.render.face import FaceRenderer
@@ -491,14 +491,8 @@ def load_timeline(path: str | os.PathLike[str]) -> Timeline:
     TimelineFileError
         If the file is missing, not JSON, of another version, or malformed.
     """
-    try:
-        raw = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise TimelineFileError(f"timeline {str(path)!r} does not exist; write one with 'imagetalk say ... "
-                                "--timeline OUT.json'") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise TimelineFileError(f"timeline {str(path)!r} is not valid JSON ({error}); write it again with "
-                                "--timeline") from None
+    raw = read_json(path, TimelineFileError, "timeline", "write one with 'imagetalk say ... --timeline OUT.json'",
+                    "write it again with --timeline")
     return timeline_from_json(raw, known_shapes=load_expressions().names)
 
 

@@ -14,7 +14,6 @@ import logging
 import math
 import os
 from importlib import resources
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -22,7 +21,7 @@ import numpy as np
 from imagetalk.errors import FaceNotFoundError, ImageInputError, MaskFileError, SettingsError
 from imagetalk.face.edit import drag_fitted, drag_with_force, fitted_box, move_box, move_vertex
 from imagetalk.face.schema import load_schema, schema_errors
-from imagetalk.files import atomic_path
+from imagetalk.files import atomic_path, read_json
 from imagetalk.types import ExpressionPool, FaceLandmarks, FittedMask, TalkMask
 
 __all__ = [
@@ -133,13 +132,8 @@ def load_user_expressions(path: str | os.PathLike[str], base: ExpressionPool) ->
         not match the Talk Mask's vertices or are not finite.
     """
     name = str(path)
-    try:
-        raw = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MaskFileError(f"expression pool {name!r} does not exist; save one from the web app's expression "
-                            "editor") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise MaskFileError(f"expression pool {name!r} is not valid JSON ({error}); save it again") from None
+    raw = read_json(path, MaskFileError, "expression pool", "save one from the web app's expression editor",
+                    "save it again")
     if not isinstance(raw, dict) or raw.get("format") != _POOL_FORMAT or not isinstance(raw.get("expressions"),
                                                                                         dict):
         raise MaskFileError(f"{name!r} is not an Image Talk expression pool (format {_POOL_FORMAT!r} with "
@@ -633,13 +627,7 @@ def load_fitted_mask(path: str | os.PathLike[str], mask: TalkMask, image_size: t
     """
     name = str(path)
     again = "fit the face again with 'imagetalk fit'"
-    try:
-        raw = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MaskFileError(f"mask file {name!r} does not exist; make one with 'imagetalk fit IMAGE -o "
-                            "MASK.json'") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise MaskFileError(f"mask file {name!r} is not valid JSON ({error}); {again}") from None
+    raw = read_json(path, MaskFileError, "mask file", "make one with 'imagetalk fit IMAGE -o MASK.json'", again)
     if not isinstance(raw, dict) or raw.get("format") != _FITTED_FORMAT:
         raise MaskFileError(f"{name!r} is not an Image Talk mask file (field 'format'); make one with "
                             "'imagetalk fit'")

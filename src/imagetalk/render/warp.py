@@ -114,6 +114,27 @@ def _pack(ix, iy):
 
 
 @njit(cache=True, nogil=True)
+def _fixed_triangle(tgt, tris, t):
+    """Triangle ``t``'s vertex ids and fixed-point corners, ordered so its edge functions are positive inside.
+
+    A fold-over or clockwise triangle has two corners swapped, so both the
+    warp and the id raster see every triangle counter-clockwise.
+    """
+    i0 = tris[t, 0]
+    i1 = tris[t, 1]
+    i2 = tris[t, 2]
+    X0 = _fixed(tgt[i0, 0])
+    Y0 = _fixed(tgt[i0, 1])
+    X1 = _fixed(tgt[i1, 0])
+    Y1 = _fixed(tgt[i1, 1])
+    X2 = _fixed(tgt[i2, 0])
+    Y2 = _fixed(tgt[i2, 1])
+    if (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0) < 0:
+        return i0, i2, i1, X0, Y0, X2, Y2, X1, Y1
+    return i0, i1, i2, X0, Y0, X1, Y1, X2, Y2
+
+
+@njit(cache=True, nogil=True)
 def _fill_box(tgt, src, tris, moved, x0, y0, x1, y1, identity, map1, map2, mask):
     """Write fixed-point remap maps for the box ``[x0, x1) x [y0, y1)``.
 
@@ -160,24 +181,9 @@ def _fill_box(tgt, src, tris, moved, x0, y0, x1, y1, identity, map1, map2, mask)
 
     lim = _COORD_LIMIT
     for k in range(moved.shape[0]):
-        t = moved[k]
-        i0 = tris[t, 0]
-        i1 = tris[t, 1]
-        i2 = tris[t, 2]
-        X0 = _fixed(tgt[i0, 0])
-        Y0 = _fixed(tgt[i0, 1])
-        X1 = _fixed(tgt[i1, 0])
-        Y1 = _fixed(tgt[i1, 1])
-        X2 = _fixed(tgt[i2, 0])
-        Y2 = _fixed(tgt[i2, 1])
-        area2 = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
-        if area2 == 0:
+        i0, i1, i2, X0, Y0, X1, Y1, X2, Y2 = _fixed_triangle(tgt, tris, moved[k])
+        if (X1 - X0) * (Y2 - Y0) == (Y1 - Y0) * (X2 - X0):
             continue  # degenerate (e.g. closed lips): covers no pixel centre
-        if area2 < 0:
-            # Fold-over or clockwise input: swap so edge functions are positive inside.
-            i1, i2 = i2, i1
-            X1, X2 = X2, X1
-            Y1, Y2 = Y2, Y1
 
         # Inverse affine dst -> src via barycentric coordinates in float64.
         t0x = tgt[i0, 0]
@@ -264,21 +270,9 @@ def _raster_ids(tgt, tris, ids):
     h = ids.shape[0]
     w = ids.shape[1]
     for t in range(tris.shape[0]):
-        i0 = tris[t, 0]
-        i1 = tris[t, 1]
-        i2 = tris[t, 2]
-        X0 = _fixed(tgt[i0, 0])
-        Y0 = _fixed(tgt[i0, 1])
-        X1 = _fixed(tgt[i1, 0])
-        Y1 = _fixed(tgt[i1, 1])
-        X2 = _fixed(tgt[i2, 0])
-        Y2 = _fixed(tgt[i2, 1])
-        area2 = (X1 - X0) * (Y2 - Y0) - (Y1 - Y0) * (X2 - X0)
-        if area2 == 0:
+        _, _, _, X0, Y0, X1, Y1, X2, Y2 = _fixed_triangle(tgt, tris, t)
+        if (X1 - X0) * (Y2 - Y0) == (Y1 - Y0) * (X2 - X0):
             continue
-        if area2 < 0:
-            X1, X2 = X2, X1
-            Y1, Y2 = Y2, Y1
         ymin = max(-((-min(Y0, min(Y1, Y2))) // _SUB), 0)
         ymax = min(max(Y0, max(Y1, Y2)) // _SUB, h - 1)
         xmin = max(-((-min(X0, min(X1, X2))) // _SUB), 0)
