@@ -97,7 +97,7 @@ def make_files(tmp_path):
     ("punctuation_text", 5, "nothing speakable"),
     ("broken_mask", 6, "not valid JSON"),
     ("bad_fps", 2, "--fps"),
-    ("missing_folder", 2, "does not exist"),
+    ("missing_folder", 8, "does not exist"),
 ])
 def test_bad_input_gives_one_line_and_leaves_no_file(tmp_path, astronaut_png, capsys, case, code, words):
     files = make_files(tmp_path)

@@ -10,12 +10,14 @@ import argparse
 import json
 import os
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
+from typing import NoReturn
 
-from imagetalk.errors import ImageTalkError, SettingsError, TextInputError
+from imagetalk.errors import ImageTalkError, OutputError, SettingsError, TextInputError
 
 _EPILOG = """\
 examples:
@@ -49,8 +51,16 @@ def _box(text: str) -> tuple[float, float, float, float]:
     return x, y, w, h
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a mistake is one line like every other error, not the whole usage."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"imagetalk: {message}; see '{self.prog} --help'", file=sys.stderr)
+        sys.exit(2)
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="imagetalk",
         description="Make one still face image talk Mandarin Chinese, with lip-sync, blinking and head motion "
                     "(after Perng, Wu and Ouhyoung, 'Image Talk', 1998).",
@@ -242,10 +252,13 @@ def _check_output(path: str, *inputs: str | None) -> None:
         if source and Path(source).exists() and target.exists() and os.path.samefile(source, target):
             raise SettingsError(f"the output {path!r} is the input file; choose another output path")
     if target.is_dir():
-        raise SettingsError(f"the output {path!r} is a folder; give a file name such as {path}/out.mp4")
+        raise OutputError(f"the output {path!r} is a folder; give a file name such as {path}/out.mp4")
+    if target.parent.exists() and not target.parent.is_dir():
+        raise OutputError(f"cannot write {path!r}: {str(target.parent)!r} is a file, not a folder; choose another "
+                          "path")
     if not target.parent.is_dir():
-        raise SettingsError(f"cannot write {path!r}: the folder {str(target.parent)!r} does not exist; create "
-                            "it or choose another path")
+        raise OutputError(f"cannot write {path!r}: the folder {str(target.parent)!r} does not exist; create "
+                          "it or choose another path")
 
 
 def _run_say(args: argparse.Namespace, image_path: str, text: str | None, face_args: argparse.Namespace | None
@@ -385,6 +398,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     # Warnings (a voice falling back, skipped characters) are one line each, like errors.
     logging.basicConfig(format="imagetalk: warning: %(message)s", level=logging.WARNING)
+    import signal
+
+    def stop(_signum, _frame):
+        raise KeyboardInterrupt
+
+    # A plain `kill` cleans up like Ctrl-C: no half-written file is left under the output name.
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, stop)
     try:
         return _main(argv)
     except ImageTalkError as error:

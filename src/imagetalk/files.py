@@ -10,6 +10,7 @@ import contextlib
 import json
 import os
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,18 @@ from typing import Any
 from imagetalk.errors import ImageTalkError, OutputError
 
 __all__ = ["atomic_path", "read_json"]
+
+
+#: A temporary file this old was left by a killed process (SIGKILL cannot be caught): it is removed.
+_STALE_PART_S = 24 * 3600
+
+
+def _sweep_stale_parts(target: Path) -> None:
+    now = time.time()
+    for stale in target.parent.glob(f".{target.stem}.*.part{target.suffix}"):
+        with contextlib.suppress(OSError):
+            if now - stale.stat().st_mtime > _STALE_PART_S:
+                stale.unlink()
 
 
 @contextlib.contextmanager
@@ -46,6 +59,7 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     if not target.parent.is_dir():
         raise OutputError(f"cannot write {str(target)!r}: the folder {str(target.parent)!r} does not exist; "
                           "create it or choose another path")
+    _sweep_stale_parts(target)
     try:
         handle, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}.", suffix=f".part{target.suffix}")
         os.close(handle)

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from imagetalk.animate.emotion import EMOTIONS
 from imagetalk.errors import TimelineFileError
 from imagetalk.types import EmotionSegment, HeadKey, MouthKey, TimedSyllable, Timeline
 
@@ -23,6 +24,8 @@ __all__ = ["TIMELINE_FORMAT", "TIMELINE_VERSION", "timeline_to_json", "timeline_
            "RHUBARB_SHAPES", "encode_params", "decode_params", "params_json"]
 
 TIMELINE_FORMAT = "imagetalk.timeline"
+#: The longest timeline a file may hold: four hours.
+MAX_DURATION_S = 4 * 3600.0
 TIMELINE_VERSION = 1
 
 #: Our mouth shapes as Rhubarb Lip Sync's mouth letters, for 2D animators' own characters.
@@ -117,6 +120,19 @@ def timeline_from_json(raw: Any, known_shapes: Iterable[str] = ()) -> Timeline:
         if unknown:
             raise TimelineFileError(f"timeline field 'keys' names unknown shapes {', '.join(unknown)}; use "
                                     f"{', '.join(sorted(known))}")
+    again = "write the timeline again with --timeline"
+    if not 0 <= duration <= MAX_DURATION_S:
+        raise TimelineFileError(f"timeline field 'duration' is {duration}; it must be 0 to {MAX_DURATION_S:.0f} s; "
+                                f"{again}")
+    unknown_emotions = sorted({e.name for e in emotions} - set(EMOTIONS))
+    if unknown_emotions:
+        raise TimelineFileError(f"timeline field 'emotions' names unknown emotions {', '.join(unknown_emotions)}; "
+                                f"use {', '.join(EMOTIONS)}")
+    if any(abs(v) > 3.0 for h in head for v in (h.yaw, h.pitch, h.roll)):
+        raise TimelineFileError(f"timeline field 'head' has poses outside -3..3 (the strongest head motion while "
+                                f"speaking); {again}")
+    if not 0 <= jitter <= 5:
+        raise TimelineFileError(f"timeline field 'jitter_px' is {jitter}; it must be 0 to 5; {again}")
     return Timeline(duration, keys, syllables, blinks, head, emotions, jitter, seed, bool(raw.get("ease", False)))
 
 

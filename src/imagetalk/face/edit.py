@@ -42,7 +42,8 @@ def _axis_scale(values: np.ndarray, low: float, high: float, old: float, new: fl
     if old - low > 1e-12:
         out[below] = low + (values[below] - low) * ((new - low) / (old - low))
     if high - old > 1e-12:
-        above = ~below
+        # A T on the low side itself must not drag that side along: only what lies beyond it scales.
+        above = values > old if old - low <= 1e-12 else ~below
         out[above] = high + (values[above] - high) * ((new - high) / (old - high))
     return out
 

@@ -653,9 +653,14 @@ def load_fitted_mask(path: str | os.PathLike[str], mask: TalkMask, image_size: t
     width, height = (int(v) for v in image_size)
     saved_width, saved_height = (int(v) for v in raw["image_size"])
     if (saved_width, saved_height) != (width, height):
+        if abs(saved_width / saved_height - width / height) > 0.02 * width / height:
+            raise MaskFileError(f"mask file {name!r} was fitted to a {saved_width}x{saved_height} image, not this "
+                                f"{width}x{height} one (field 'image_size'); {again}")
         # Same picture at another resolution: the mask is stored relative to its own image.
         vertices = vertices * [width / saved_width, height / saved_height]
-    if (signed_areas(vertices, mask.triangles) < -1e-6 * width * height).any():
+    with np.errstate(all="ignore"):  # absurd coordinates overflow here; they are refused just below
+        areas = signed_areas(vertices, mask.triangles)
+    if not np.isfinite(areas).all() or (areas < -1e-6 * width * height).any():
         raise MaskFileError(f"mask file {name!r} folds triangles over each other (field 'vertices'); move the "
                             f"crossed vertices back or {again}")
     vertices = _clamp_face(vertices, mask.roles == "face", (width, height), f"mask file {name!r}")

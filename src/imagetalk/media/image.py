@@ -62,6 +62,56 @@ def _check_size(image: np.ndarray, name: str) -> np.ndarray:
     return image
 
 
+#: Pictures are animated at most this size (long side): beyond it a frame costs memory and time, not detail.
+MAX_SIDE_PX = 4096
+
+
+def _limit(image: np.ndarray) -> np.ndarray:
+    """A copy no larger than :data:`MAX_SIDE_PX` on its long side (a 10,000 px photo would need gigabytes)."""
+    side = max(image.shape[:2])
+    if side <= MAX_SIDE_PX:
+        return image
+    scale = MAX_SIDE_PX / side
+    return cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+
+
+def _jpeg_size(data: bytes) -> tuple[int, int] | None:
+    """Width and height from a JPEG's frame header, without decoding it."""
+    position = 2
+    while position + 9 < len(data) and data[position] == 0xFF:
+        marker = data[position + 1]
+        length = int.from_bytes(data[position + 2:position + 4], "big")
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            height = int.from_bytes(data[position + 5:position + 7], "big")
+            width = int.from_bytes(data[position + 7:position + 9], "big")
+            return width, height
+        position += 2 + length
+    return None
+
+
+def _jpeg_reduction(data: bytes) -> int | None:
+    """For a huge JPEG, the decoder flag that shrinks it while decoding (never below :data:`MAX_SIDE_PX`)."""
+    size = _jpeg_size(data) if data[:2] == b"\xff\xd8" else None
+    if size is None:
+        return None
+    side = max(size)
+    for factor, flag in ((8, cv2.IMREAD_REDUCED_COLOR_8), (4, cv2.IMREAD_REDUCED_COLOR_4),
+                         (2, cv2.IMREAD_REDUCED_COLOR_2)):
+        if side / factor >= MAX_SIDE_PX:
+            return flag
+    return None
+
+
+def _may_have_alpha(data: bytes) -> bool:
+    """Whether a file may carry transparency, judged from its header (JPEG never; PNG by its colour type)."""
+    if data[:2] == b"\xff\xd8":
+        return False
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 25:
+        colour_type = data[25]
+        return colour_type in (4, 6) or (colour_type == 3 and b"tRNS" in data[:65536])
+    return True
+
+
 def load_image(path: str | os.PathLike[str]) -> np.ndarray:
     """Read a still image as RGB.
 
@@ -69,7 +119,8 @@ def load_image(path: str | os.PathLike[str]) -> np.ndarray:
     ----------
     path : path-like
         PNG, JPEG, BMP, TIFF, WebP ...; 16-bit, grey, palette and transparent
-        images are converted. EXIF orientation is honoured.
+        images are converted. EXIF orientation is honoured. Pictures larger
+        than :data:`MAX_SIDE_PX` are shrunk to it.
 
     Returns
     -------
@@ -91,22 +142,30 @@ def load_image(path: str | os.PathLike[str]) -> np.ndarray:
         raise ImageInputError(f"image {name!r} cannot be read ({error.strerror}); check its permissions") from None
     if not data:
         raise ImageInputError(f"image {name!r} is empty; {_FIX}")
+    # OpenCV decodes half a JPEG without complaint (the rest comes out grey): check its end marker.
+    if data[:2] == b"\xff\xd8" and not data.rstrip(b"\0\r\n ").endswith(b"\xff\xd9"):
+        raise ImageInputError(f"{name!r} is a truncated JPEG; {_FIX}")
     buffer = np.frombuffer(data, dtype=np.uint8)
-    raw = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED)
+    # A JPEG has no transparency: decode it once, with IMREAD_COLOR, which applies the EXIF orientation.
+    # Decoding a huge photo twice would hold two full copies at once.
+    raw = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED) if _may_have_alpha(data) else None
     if raw is None:
+        oriented = cv2.imdecode(buffer, _jpeg_reduction(data) or cv2.IMREAD_COLOR | cv2.IMREAD_ANYDEPTH)
+        if oriented is not None:
+            return _check_size(to_rgb8(_limit(oriented)), name)
         # GIF and other formats OpenCV lacks: take the first frame through FFmpeg.
         try:
-            return _check_size(next(frame for _, frame in video_frames(path)), name)
+            return _check_size(_limit(next(frame for _, frame in video_frames(path))), name)
         except (ImageInputError, StopIteration):
             raise ImageInputError(f"{name!r} is not an image OpenCV or FFmpeg can decode (corrupt, truncated or "
                                   f"another kind of file); {_FIX}") from None
     if raw.ndim == 3 and raw.shape[2] == 4:
-        image = to_rgb8(raw)
+        image = to_rgb8(_limit(raw))
     else:
         # Decode again with IMREAD_COLOR, which applies the EXIF orientation.
         flags = cv2.IMREAD_COLOR | (cv2.IMREAD_ANYDEPTH if raw.dtype == np.uint16 else 0)
-        oriented = cv2.imdecode(buffer, flags)
-        image = to_rgb8(oriented if oriented is not None else raw)
+        del raw
+        image = to_rgb8(_limit(cv2.imdecode(buffer, flags)))
     return _check_size(image, name)
 
 
