@@ -4,7 +4,7 @@ Every case checks: the documented exit code; one line ``imagetalk: ...`` on stan
 problem (and, for errors, a fix); no traceback; and that the output folder holds exactly what it held before
 (no partial video and no temporary ``.NAME.*.part.mp4``), or, for the cases that must work, one new playable
 MP4. The pictures are made here from ``skimage.data.astronaut`` (no binary fixtures). Cases that show a bug
-are marked ``xfail(strict=True)``; docs/reliability.md lists them with the fix.
+were marked ``xfail(strict=True)`` until fixed; docs/reliability.md lists them.
 
 Heavier runs (Ctrl-C and kill mid-render, the progress bar on a terminal, a 10,000 px photo, 100,000
 characters) are marked ``slow``.
@@ -218,10 +218,6 @@ def _replay(key):
     def build(bad, data, out):
         return ["say", str(bad["good"]), "--from-timeline", str(data[key]), "-o", str(out), *FAST, *BOX]
     return build
-
-
-def _xfail(reason: str):
-    return pytest.mark.xfail(strict=True, reason=reason)
 
 
 CASES = [
