@@ -1,12 +1,13 @@
 """The web page in a real browser: Debian's headless Chromium driven by Playwright.
 
 Skipped cleanly where /usr/bin/chromium, Playwright or the web extras are missing. Screenshots go to
-docs/web_*.png.
+test-output/ (or $IMAGETALK_TEST_OUTPUT) for a person to look at.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import shutil
 import socket
 import threading
@@ -28,12 +29,19 @@ from imagetalk.web.app import create_app, warm_up  # noqa: E402
 pytestmark = pytest.mark.slow
 
 CHROMIUM = "/usr/bin/chromium"
-DOCS = Path(__file__).resolve().parents[1] / "docs"
+# Screenshots for a person to look at go to the test output, never into the sources
+# (docs/web_*.png are copies chosen by hand).
+SHOTS = Path(os.environ.get("IMAGETALK_TEST_OUTPUT", Path(__file__).resolve().parents[1] / "test-output"))
 MASK = load_talk_mask()
 ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-component-update", "--disable-sync",
         "--no-first-run", "--autoplay-policy=no-user-gesture-required",
         # WebGL without a GPU: Chromium's software rasterizer.
         "--enable-unsafe-swiftshader", "--use-angle=swiftshader"]
+
+
+def _shot(name: str) -> Path:
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    return SHOTS / name
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +127,7 @@ def test_the_face_talks_with_sound_and_its_mouth_moves(page):
         samples.append(_mouth_pixels(page))
         times.append(page.evaluate("() => document.getElementById('audio').currentTime"))
         time.sleep(0.12)
-    page.screenshot(path=str(DOCS / "web_talking.png"))
+    page.screenshot(path=str(_shot("web_talking.png")))
     changes = [np.abs(a - b).mean() for a, b in zip(samples, samples[1:], strict=False)]
     assert max(changes) > 3.0, f"the mouth region should change while speaking: {changes}"
     assert sum(change > 1.0 for change in changes) >= 3
@@ -180,7 +188,7 @@ def test_dragging_the_box_and_a_vertex_saves_the_figure_7_mask(page, server, ast
     page.mouse.move(*screen(start + [2.0, 1.0]))
     page.mouse.move(*screen(target))
     time.sleep(0.3)
-    page.screenshot(path=str(DOCS / "web_editor.png"))
+    page.screenshot(path=str(_shot("web_editor.png")))
     page.mouse.up()
     page.wait_for_function("() => window.imagetalk.undo === 2", timeout=10000)
     expected = drag_fitted(boxed, MASK, corner, tuple(target), force=True)
@@ -216,6 +224,6 @@ def test_expression_editor_live_and_saved(page):
     assert after[1] == pytest.approx(before[1] + 6, abs=0.01)
     page.click("#save-expr")
     page.wait_for_function("() => !document.getElementById('download-pool').disabled", timeout=10000)
-    page.screenshot(path=str(DOCS / "web_expression.png"))
+    page.screenshot(path=str(_shot("web_expression.png")))
     pool = page.evaluate("""async () => (await (await fetch(`/api/s/${window.imagetalk.sid}/pool.json`)).json())""")
     assert list(pool["expressions"]) == ["open"]
