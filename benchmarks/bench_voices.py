@@ -2,6 +2,9 @@
 
 Run: ``python benchmarks/bench_voices.py [--voices neural,espeak] [--long 2000]``. Prints a table.
 
+Time to first audio: until ``speak_clauses`` yields its first piece for a 10-syllable sentence, the
+median of 5 runs.
+
 Timing accuracy: at every boundary between two syllables inside a clause, the
 distance from the reported boundary to the deepest dip of short-time energy
 (10 ms frames) within +-60 ms of it; the median over a 120-syllable text.
@@ -55,9 +58,12 @@ def bench(name: str, long_n: int) -> dict:
     load = time.perf_counter() - t0
     voice.speak(items(4))  # warm up
     ten = items(10, clause=10)[:10]
-    t0 = time.perf_counter()
-    first = next(iter(speak_clauses(voice, ten)))
-    ttfa = time.perf_counter() - t0
+    ttfas = []
+    for _ in range(5):  # the median of 5: one run is at the mercy of other jobs on a shared machine
+        t0 = time.perf_counter()
+        first = next(iter(speak_clauses(voice, ten)))
+        ttfas.append(time.perf_counter() - t0)
+    ttfa = float(np.median(ttfas))
     text = items(120)
     t0 = time.perf_counter()
     speech = voice.speak(text)

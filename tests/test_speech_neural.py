@@ -154,3 +154,23 @@ def test_every_producible_syllable_speaks(voice):
     silent = [it.spoken for it, span in zip(items, speech.spans_s, strict=True)
               if isinstance(it, Syllable) and level_db(speech, span) < -40]
     assert len(silent) < 0.01 * len(allsyl), silent[:20]
+
+
+def test_first_clause_comes_in_two_seamless_parts(voice):
+    spoken = ["jin1", "tian1", "tian1", "qi4", "hen3", "hao3", "wo3", "men5", "qu4", "ba5"]
+    word = ["今天", "今天", "天气", "天气", "很好", "很好", "我们", "我们", "去吧", "去吧"]
+    ten = [syl(s, w) for s, w in zip(spoken, word, strict=True)]
+    items = [*ten, Pause("，", 0.25), *ten, Pause("。", 0.25)]
+    pieces = list(speak_clauses(voice, items))
+    assert len(pieces) == 3  # the first clause in two parts, the second (same text) whole
+    head, rest, whole = pieces
+    assert 1 <= len(head.items) < 10 and len(head.items) + len(rest.items) == 11
+    assert head.duration_s <= 96 * HOP / SAMPLE_RATE  # within the first vocoder block
+    joined = join_speech([head, rest])
+    # the same model call and vocoder blocks: the parts are exactly the unsplit clause
+    assert np.array_equal(joined.audio, whole.audio)
+    assert np.allclose(joined.spans_s, whole.spans_s, atol=1e-9, rtol=0)
+    assert round(head.spans_s[-1][1] * SAMPLE_RATE) == len(head.audio) and rest.spans_s[0][0] == 0.0
+    # no fade at the seam: the waveform runs on (no step bigger than the clause's usual sample-to-sample steps)
+    step = abs(float(rest.audio[0]) - float(head.audio[-1]))
+    assert step <= np.percentile(np.abs(np.diff(whole.audio)), 99.9)

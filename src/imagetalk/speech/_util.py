@@ -74,13 +74,19 @@ def words(syllables: Sequence[Syllable]) -> list[int]:
     return out
 
 
-def fade(audio: np.ndarray, sample_rate: int, seconds: float = 0.003) -> np.ndarray:
-    """Short linear fade in and out, so a cut between samples does not click (in place; returned)."""
+def fade(audio: np.ndarray, sample_rate: int, seconds: float = 0.003, *, start: bool = True,
+         end: bool = True) -> np.ndarray:
+    """Short linear fade in and out, so a cut between samples does not click (in place; returned).
+
+    ``start`` / ``end`` False leave that end as it is (an end that continues seamlessly into other audio).
+    """
     n = min(len(audio) // 2, int(seconds * sample_rate))
     if n > 0:
         ramp = np.linspace(0.0, 1.0, n, endpoint=False, dtype=np.float32)
-        audio[:n] *= ramp
-        audio[-n:] *= ramp[::-1]
+        if start:
+            audio[:n] *= ramp
+        if end:
+            audio[-n:] *= ramp[::-1]
     return audio
 
 

@@ -28,6 +28,10 @@ How the voice works, and why:
   ``1 / rate``), so the durations it reports already include it.
 * Long clauses are cut at word boundaries into pieces of at most
   ``_MAX_SYLLABLES`` syllables, which bounds memory and the time to first audio.
+* **First audio sooner.** The stream's first voiced piece is yielded in two
+  parts: the syllables that end within the first vocoder block, as soon as
+  that block is made, then the rest, from the same model call and blocks (so
+  the parts join to exactly the unsplit audio).
 """
 
 from __future__ import annotations
@@ -253,7 +257,10 @@ class _Engine:
         self._out_mel, self._out_dur = outs["Identity_1"], outs["Identity_2"]  # mel after the postnet
         self._voc_in = self.vocoder.get_input_details()[0]["index"]
         self._voc_out = self.vocoder.get_output_details()[0]["index"]
-        self._shape: tuple[int, int] = (0, 0)
+        # Allocate both graphs now (the first allocation plans them, about 0.1 s), not on the first sentence.
+        self.acoustic.resize_tensor_input(self._in_ids, (1, 16))
+        self.acoustic.allocate_tensors()
+        self._vocoder_shape(int(self.vocoder.get_input_details()[0]["shape"][-1]))
 
     @classmethod
     def get(cls) -> _Engine:
@@ -262,11 +269,16 @@ class _Engine:
             cls._instance = cls(ensure_neural_weights())
         return cls._instance
 
-    def synth(self, tokens: Sequence[str], speed: float) -> tuple[np.ndarray, np.ndarray]:
-        """Audio (float32) and per-token frame durations of one token sequence."""
+    def mel(self, tokens: Sequence[str], speed: float) -> tuple[np.ndarray, np.ndarray]:
+        """Mel (1, T, 80) and per-token frame durations of one token sequence (the acoustic model only).
+
+        The input is resized to the sequence's length on every call; measured, this costs about 0.2 ms
+        once the interpreter has been allocated (done at load), so the shapes are not bucketed.
+        """
         ids = np.array([[self.ids[t] for t in tokens]], np.int32)
-        self.acoustic.resize_tensor_input(self._in_ids, ids.shape)
-        self.acoustic.allocate_tensors()
+        if tuple(self.acoustic.get_input_details()[0]["shape"]) != ids.shape:
+            self.acoustic.resize_tensor_input(self._in_ids, ids.shape)
+            self.acoustic.allocate_tensors()
         self.acoustic.set_tensor(self._in_ids, ids)
         self.acoustic.set_tensor(self._in_speaker, np.zeros(1, np.int32))
         self.acoustic.set_tensor(self._in_speed, np.array([speed], np.float32))
@@ -275,10 +287,21 @@ class _Engine:
         self.acoustic.invoke()
         mel = self.acoustic.get_tensor(self._out_mel)
         durations = self.acoustic.get_tensor(self._out_dur)[0].astype(np.int64)
+        return mel, durations
+
+    def synth(self, tokens: Sequence[str], speed: float) -> tuple[np.ndarray, np.ndarray]:
+        """Audio (float32) and per-token frame durations of one token sequence."""
+        mel, durations = self.mel(tokens, speed)
         return self.vocode(mel), durations
 
-    def vocode(self, mel: np.ndarray) -> np.ndarray:
-        """Mel (1, T, 80) to T * 300 samples, in fixed-size blocks.
+    def _vocoder_shape(self, channels: int) -> None:
+        size = _BLOCK + 2 * _CONTEXT
+        if tuple(self.vocoder.get_input_details()[0]["shape"]) != (1, size, channels):
+            self.vocoder.resize_tensor_input(self._voc_in, (1, size, channels))
+            self.vocoder.allocate_tensors()
+
+    def vocode(self, mel: np.ndarray, start: int = 0, blocks: int | None = None) -> np.ndarray:
+        """Mel (1, T, 80) to 300 samples a frame, in fixed-size blocks.
 
         The vocoder runs on blocks of ``_BLOCK`` frames with ``_CONTEXT`` frames
         of real (or edge-repeated) mel on each side, whose audio is discarded.
@@ -286,24 +309,28 @@ class _Engine:
         whenever the input shape changes, so one fixed shape is much faster
         than resizing per clause; the context makes each block's audio equal to
         a whole-utterance run (measured 59 dB SNR) so no seam is audible.
+
+        ``start`` and ``blocks`` make only part of it: the frames from ``start``,
+        at most ``blocks`` blocks of them (all if None). The blocks are the same
+        whichever way a run is cut at block edges, so the parts join to exactly
+        the audio of one whole run.
         """
         frames = mel.shape[1]
         size = _BLOCK + 2 * _CONTEXT
-        if tuple(self.vocoder.get_input_details()[0]["shape"]) != (1, size, mel.shape[2]):
-            self.vocoder.resize_tensor_input(self._voc_in, (1, size, mel.shape[2]))
-            self.vocoder.allocate_tensors()
-        out = np.empty(frames * HOP, np.float32)
-        for start in range(0, frames, _BLOCK):
-            a, b = max(0, start - _CONTEXT), min(frames, start + _BLOCK + _CONTEXT)
-            left = _CONTEXT - (start - a)
+        self._vocoder_shape(mel.shape[2])
+        stop = frames if blocks is None else min(frames, start + blocks * _BLOCK)
+        out = np.empty(max(0, stop - start) * HOP, np.float32)
+        for first in range(start, stop, _BLOCK):
+            a, b = max(0, first - _CONTEXT), min(frames, first + _BLOCK + _CONTEXT)
+            left = _CONTEXT - (first - a)
             right = size - left - (b - a)
             block = np.concatenate([np.repeat(mel[:, a : a + 1], left, axis=1), mel[:, a:b],
                                     np.repeat(mel[:, b - 1 : b], right, axis=1)], axis=1)
             self.vocoder.set_tensor(self._voc_in, np.ascontiguousarray(block, np.float32))
             self.vocoder.invoke()
             wave = self.vocoder.get_tensor(self._voc_out)[0, :, 0]
-            n = min(_BLOCK, frames - start)
-            out[start * HOP : (start + n) * HOP] = wave[_CONTEXT * HOP : (_CONTEXT + n) * HOP]
+            n = min(_BLOCK, stop - first)
+            out[(first - start) * HOP : (first - start + n) * HOP] = wave[_CONTEXT * HOP : (_CONTEXT + n) * HOP]
         return out
 
 
@@ -443,6 +470,7 @@ class NeuralVoice:
         return self._generate(items, phones, rate)
 
     def _generate(self, items: tuple[Item, ...], phones: list[tuple[str, ...]], rate: float) -> Iterator[Speech]:
+        first = True  # the first voiced piece is yielded in two parts, so it starts sooner (see _speak_piece)
         for a, b in clauses(items):
             n_syl = sum(isinstance(it, Syllable) for it in items[a:b])
             if n_syl == 0:
@@ -452,14 +480,22 @@ class NeuralVoice:
             word_of = words(syllables)
             pieces = _pieces(n_syl, word_of, _MAX_SYLLABLES)
             for k, (p, q) in enumerate(pieces):
-                speech = self._speak_piece(syllables[p:q], phones[a + p : a + q], word_of[p:q], rate)
-                if k == len(pieces) - 1 and b > a + n_syl:  # the clause's pauses go with its last piece
-                    speech = join_speech([speech, silence_speech(items[a + n_syl : b], SAMPLE_RATE, rate, self.name)])
-                yield speech
+                pauses = items[a + n_syl : b] if k == len(pieces) - 1 else ()  # the clause's pauses go last
+                yield from self._speak_piece(syllables[p:q], phones[a + p : a + q], word_of[p:q], rate, pauses,
+                                             split=first)
+                first = False
 
     def _speak_piece(self, syllables: list[Syllable], phones: list[tuple[str, ...]], word_of: list[int],
-                     rate: float) -> Speech:
-        """One model call: ``sil``, syllables joined by ``#0`` / ``#1``, ``sil eos``; cut to the voiced part."""
+                     rate: float, pauses: tuple[Item, ...] = (), split: bool = False) -> Iterator[Speech]:
+        """One model call: ``sil``, syllables joined by ``#0`` / ``#1``, ``sil eos``; cut to the voiced part.
+
+        Yields one Speech (then ``pauses``, joined to it), or with ``split`` two
+        when the audio takes more than one vocoder block: the syllables that end
+        within the first block, made as soon as that block is, then the rest.
+        Both come from the same model call and the same vocoder blocks, so
+        together they are exactly the unsplit audio: the seam is continuous and
+        needs no fade (the piece's outer ends are faded as usual).
+        """
         tokens = ["sil"]
         owner = [-1]  # syllable each token belongs to; -1 for framing
         for k, ph in enumerate(phones):
@@ -471,19 +507,48 @@ class NeuralVoice:
         tokens += ["sil", "eos"]
         owner += [-1, -1]
         with _ENGINE_LOCK:
-            audio, durations = _Engine.get().synth(tokens, 1.0 / rate)
-        if len(durations) != len(tokens) or len(audio) != HOP * int(durations.sum()):
-            raise VoiceError(f"the neural voice gave {len(audio)} samples for {int(durations.sum())} frames; "
+            engine = _Engine.get()
+            mel, durations = engine.mel(tokens, 1.0 / rate)
+        frames = int(durations.sum())
+        if len(durations) != len(tokens) or mel.shape[1] != frames:
+            raise VoiceError(f"the neural voice gave {mel.shape[1]} mel frames for {frames} frames of durations; "
                              "use --voice espeak")
-        edges = np.concatenate([[0], np.cumsum(durations)]) * HOP
+        edges = np.concatenate([[0], np.cumsum(durations)])  # in frames
         owner_arr = np.array(owner)
         n = len(syllables)
         starts = np.array([edges[np.nonzero(owner_arr == k)[0][0]] for k in range(n)], np.int64)
         ends = np.array([edges[np.nonzero(owner_arr == k)[0][-1] + 1] for k in range(n)], np.int64)
-        lo = int(starts[0])
+        cut = n  # syllables in the first part
+        if split and n > 1 and frames > _BLOCK:
+            within = np.nonzero(ends[:-1] <= _BLOCK)[0]  # boundaries covered by the first block
+            cut = int(within[-1]) + 1 if len(within) else 1
+            if -(-int(ends[cut - 1]) // _BLOCK) * _BLOCK >= frames:  # no block saved
+                cut = n
+        sr = float(SAMPLE_RATE)
+        lo = int(starts[0]) * HOP
+        if cut < n:
+            blocks = -(-int(ends[cut - 1]) // _BLOCK)
+            with _ENGINE_LOCK:
+                head = _Engine.get().vocode(mel, 0, blocks)
+            mid = int(ends[cut - 1]) * HOP
+            piece = fade(head[lo:mid].copy(), SAMPLE_RATE, 0.002, end=False)
+            yield Speech(piece, SAMPLE_RATE, tuple(syllables[:cut]),
+                         tuple((float(s * HOP - lo) / sr, float(e * HOP - lo) / sr)
+                               for s, e in zip(starts[:cut], ends[:cut], strict=True)), self.name)
+            with _ENGINE_LOCK:
+                audio = np.concatenate([head, _Engine.get().vocode(mel, blocks * _BLOCK)])
+            lo = mid
+        else:
+            with _ENGINE_LOCK:
+                audio = _Engine.get().vocode(mel)
+        if len(audio) != HOP * frames:
+            raise VoiceError(f"the neural voice gave {len(audio)} samples for {frames} frames; use --voice espeak")
+        starts, ends = starts[cut if cut < n else 0 :] * HOP, ends[cut if cut < n else 0 :] * HOP
         hi = int(ends[-1]) + _voiced_tail(audio, int(ends[-1]), int(durations[-2]))  # [-2] is the closing sil
         ends[-1] = hi
-        piece = fade(audio[lo:hi].copy(), SAMPLE_RATE, 0.002)
-        sr = float(SAMPLE_RATE)
+        piece = fade(audio[lo:hi].copy(), SAMPLE_RATE, 0.002, start=cut == n)
         spans = tuple((float(s - lo) / sr, float(e - lo) / sr) for s, e in zip(starts, ends, strict=True))
-        return Speech(piece, SAMPLE_RATE, tuple(syllables), spans, self.name)
+        speech = Speech(piece, SAMPLE_RATE, tuple(syllables[cut if cut < n else 0 :]), spans, self.name)
+        if pauses:
+            speech = join_speech([speech, silence_speech(pauses, SAMPLE_RATE, rate, self.name)])
+        yield speech
