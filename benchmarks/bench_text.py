@@ -10,7 +10,7 @@ import time
 import tracemalloc
 from pathlib import Path
 
-from imagetalk.text.syllables import _analyze
+from imagetalk.text.syllables import _analyze, _run_plan, to_items
 from imagetalk.types import Syllable
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,12 +53,8 @@ def everyday_accuracy(use_g2pm: bool) -> dict[str, tuple[float, int]]:
     return out
 
 
-def speed(use_g2pm: bool) -> tuple[float, float]:
-    """(syllables per second, seconds for a 10,000-character text)."""
-    lines = [ln.split("\t")[0] for ln in EVERYDAY.read_text(encoding="utf-8").splitlines() if not ln.startswith("#")]
-    text = "".join(lines)
-    text = (text * (10000 // len(text) + 1))[:10000]
-    _analyze("暖機。", use_g2pm=use_g2pm)
+def _timed(text: str, use_g2pm: bool) -> tuple[float, float]:
+    _run_plan.cache_clear()  # cold: only repetitions inside the text itself hit the cache
     t = time.perf_counter()
     items, _ = _analyze(text, use_g2pm=use_g2pm)
     dt = time.perf_counter() - t
@@ -66,14 +62,41 @@ def speed(use_g2pm: bool) -> tuple[float, float]:
     return n / dt, dt
 
 
-def memory_kib(length: int) -> float:
-    """Peak traced memory (KiB) for a text of ``length`` characters."""
-    text = ("今天天氣很好，我們一起去公園散步。" * (length // 17 + 1))[:length]
+def speed(use_g2pm: bool) -> tuple[float, float]:
+    """(syllables per second, seconds) for a 10,000-character everyday text.
+
+    The text is the everyday sentences repeated (each about 8 times), so per-run
+    caching helps as it does on real text with recurring phrases; see
+    :func:`speed_unique` for text without repetition.
+    """
+    lines = [ln.split("\t")[0] for ln in EVERYDAY.read_text(encoding="utf-8").splitlines() if not ln.startswith("#")]
+    text = "".join(lines)
+    text = (text * (10000 // len(text) + 1))[:10000]
+    _analyze("暖機。", use_g2pm=use_g2pm)
+    return _timed(text, use_g2pm)
+
+
+def speed_unique(use_g2pm: bool) -> tuple[float, float]:
+    """(syllables per second, seconds) for 10,000 characters of distinct CPP sentences
+    (Wikipedia prose, a polyphone in every sentence: the hard case for g2pM)."""
+    sents = (CPP_DIR / "test.sent").read_text(encoding="utf-8").splitlines()[2000:2400]
+    text = "".join(s.replace("\u2581", "") for s in sents)[:10000]
+    _analyze("暖機。", use_g2pm=use_g2pm)
+    return _timed(text, use_g2pm)
+
+
+def memory_kib(length: int) -> tuple[float, float]:
+    """(output KiB, peak KiB beyond the output) of ``to_items`` on ``length`` characters."""
+    lines = [ln.split("\t")[0] for ln in EVERYDAY.read_text(encoding="utf-8").splitlines() if not ln.startswith("#")]
+    base = "".join(lines)
+    text = (base * (length // len(base) + 1))[:length]
+    to_items(text)  # warm caches: count what one call keeps and needs
     tracemalloc.start()
-    _analyze(text)
-    peak = tracemalloc.get_traced_memory()[1]
+    items = to_items(text)
+    current, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    return peak / 1024
+    del items
+    return current / 1024, (peak - current) / 1024
 
 
 def main() -> None:
@@ -82,18 +105,22 @@ def main() -> None:
     args = ap.parse_args()
     rows = []
     for use in (False, True):
-        name = "pypinyin+overrides" + (" +g2pM" if use else "")
+        name = "pypinyin+overrides" + (" +g2pM hybrid" if use else "")
         cpp, n = cpp_accuracy(use, args.limit)
         ev = everyday_accuracy(use)
         sps, t10k = speed(use)
-        rows.append((name, cpp, n, ev, sps, t10k))
-    print(f"{'config':26} {'CPP':>8} {'every-dev':>10} {'held-out':>9} {'all':>7} {'syl/s':>9} {'10k chars':>9}")
-    for name, cpp, _n, ev, sps, t10k in rows:
-        print(f"{name:26} {cpp:8.2%} {ev['dev'][0]:10.2%} {ev['held-out'][0]:9.2%} {ev['all'][0]:7.2%}"
-              f" {sps:9.0f} {t10k:8.2f}s")
-    print(f"(CPP n={rows[0][2]}, everyday syllables n={rows[0][3]['all'][1]})")
-    for length in (1000, 10000, 50000):
-        print(f"peak memory, {length:6d} characters: {memory_kib(length):8.0f} KiB")
+        usps, ut10k = speed_unique(use)
+        rows.append((name, cpp, n, ev, sps, t10k, usps, ut10k))
+    print(f"{'config':30} {'CPP':>8} {'every-dev':>10} {'held-out':>9} {'all':>7} {'syl/s':>9} {'10k chars':>9}"
+          f" {'unique syl/s':>12} {'10k':>6}")
+    for name, cpp, _n, ev, sps, t10k, usps, ut10k in rows:
+        print(f"{name:30} {cpp:8.2%} {ev['dev'][0]:10.2%} {ev['held-out'][0]:9.2%} {ev['all'][0]:7.2%}"
+              f" {sps:9.0f} {t10k:8.2f}s {usps:12.0f} {ut10k:5.2f}s")
+    print(f"(CPP n={rows[0][2]}, everyday syllables n={rows[0][3]['all'][1]}; speed with cold per-run cache)")
+    for length in (1000, 10000, 100000):
+        out, extra = memory_kib(length)
+        print(f"memory, {length:6d} characters: output {out:8.0f} KiB ({out * 1024 / length:4.0f} B/char),"
+              f" intermediate peak {extra:6.0f} KiB ({extra * 1024 / length:4.0f} B/char)")
 
 
 if __name__ == "__main__":

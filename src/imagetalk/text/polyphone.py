@@ -5,7 +5,9 @@ Order of authority, strongest first:
 1. the override table (``data/overrides.tsv``), phrases built from real sentences
    where pypinyin is wrong;
 2. pypinyin's phrase dictionary, matched on the Simplified text;
-3. optionally g2pM, a small BiLSTM, for polyphonic characters outside any phrase;
+3. optionally (``g2pm=True``) g2pM, a small BiLSTM, for polyphonic characters (more
+   than one reading for the original character) that no phrase, override or context
+   rule decides; run once per Han run that has such a character (the hybrid rule);
 4. pypinyin's single-character default.
 
 Whatever wins must be a reading the *original* character can have (乾 -> 干 must
@@ -96,7 +98,7 @@ def read_run(simplified: str, original: str, use_g2pm: bool = False) -> list[str
     original : str
         The run as typed; restricts every reading to the original character's.
     use_g2pm : bool
-        Ask g2pM for polyphonic characters that no phrase covers.
+        Ask g2pM for polyphonic characters that no phrase, override or rule covers.
 
     Returns
     -------
@@ -131,10 +133,21 @@ def read_run(simplified: str, original: str, use_g2pm: bool = False) -> list[str
         else:
             i += 1
 
-    _context_rules(simplified, out, in_phrase)
+    ruled = _context_rules(simplified, out, in_phrase)
 
     if use_g2pm and _g2pm() is not None:
-        todo = [i for i in range(n) if not in_phrase[i] and simplified[i] in _g2pm_chars()]
+        # Hybrid: pypinyin keeps every character inside a multi-character phrase, an
+        # override or a context rule; g2pM decides only the remaining polyphones (more
+        # than one reading for the original character), one model call per run.
+        poly = _g2pm_chars()
+        if _PROTECT_RULES:
+            for i in ruled:
+                in_phrase[i] = True
+        todo = [
+            i for i in range(n)
+            if not in_phrase[i] and simplified[i] in poly and len(allowed_readings(original[i])) > 1
+            and not (i == n - 1 and out[i].endswith("5"))  # clause-final particle: 吧 ba5, 呢 ne5
+        ]  # fmt: skip
         if todo:
             _g2pm_fill(simplified, todo, out)
 
@@ -159,22 +172,26 @@ def _word_readings(word: str) -> tuple[str, ...]:
     return tuple(readings)
 
 
+#: Whether g2pM leaves characters decided by a context rule alone (hybrid rule).
+_PROTECT_RULES = True
 _SUBJECTS = set("你我他她它们就还也都总必须")
 _DEGREE = set("很太真好更最非挺不这那多")
 _ADVERB_DI = ("认真", "高兴", "努力", "仔细", "热情", "积极", "不断", "快速", "轻轻", "静静", "慢慢", "渐渐",
               "悄悄", "偷偷", "默默", "好好", "大声", "小心", "耐心", "开心", "飞快", "轻松", "逐渐", "突然")
 
 
-def _context_rules(s: str, out: list[str], in_phrase: list[bool]) -> None:
+def _context_rules(s: str, out: list[str], in_phrase: list[bool]) -> list[int]:
     """Grammar the phrase dictionary cannot see, for characters outside phrases.
 
     Built from the everyday sentence set: 得 after a verb is the complement marker
     de5 (说得很快) but dei3 "must" after a subject (你得去); 地 after an adverb is de5
     (慢慢地说); 长 after a degree word is the adjective chang2 (很长).
+    Returns the positions a rule decided.
     """
     n = len(s)
+    ruled: list[int] = []
     for i, ch in enumerate(s):
-        if in_phrase[i] or i == 0:
+        if in_phrase[i] or i == 0 or ch not in "得地长":
             continue
         prev, nxt = s[i - 1], s[i + 1] if i + 1 < n else ""
         if ch == "得":
@@ -186,22 +203,27 @@ def _context_rules(s: str, out: list[str], in_phrase: list[bool]) -> None:
             out[i] = "de5"
         elif ch == "长" and prev in _DEGREE:
             out[i] = "chang2"
+        else:
+            continue
+        ruled.append(i)
+    return ruled
 
 
 def _g2pm_fill(simplified: str, todo: list[int], out: list[str]) -> None:
     """Replace ``out[i]`` for ``i`` in ``todo`` by g2pM's prediction where allowed.
 
-    The model runs on a window of 30 characters either side (its BiLSTM context),
-    so its cost does not grow with the length of the run.
+    One model call on the whole run (the BiLSTM sees the clause; its cost grows
+    linearly with the run and is paid only for runs that have such a character).
     """
     model = _g2pm()
+    try:
+        preds = model(simplified, char_split=True, tone=True)
+    except Exception as err:  # a model failure must not stop speech
+        _log.warning("g2pM failed on %r: %s", simplified[:40], err)
+        return
+    if len(preds) != len(simplified):
+        return
     for i in todo:
-        lo, hi = max(0, i - 30), min(len(simplified), i + 31)
-        try:
-            pred = model(simplified[lo:hi], char_split=True, tone=True)[i - lo]
-        except Exception as err:  # a model failure must not stop speech
-            _log.warning("g2pM failed on %r: %s", simplified[lo:hi], err)
-            return
-        pred = pred.replace("u:", "v").replace("ü", "v")
+        pred = preds[i].replace("u:", "v").replace("ü", "v")
         if pred[-1:].isdigit() and _ok(simplified[i], pred):
             out[i] = pred

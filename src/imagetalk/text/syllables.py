@@ -16,6 +16,7 @@ import functools
 import logging
 import re
 import unicodedata
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 from imagetalk.errors import TextInputError
@@ -70,7 +71,7 @@ _ERHUA_BEFORE = set("哪这那玩点会块事孩天活空画歌面门份劲头�
 _NOT_ERHUA = {"女儿", "婴儿", "孤儿", "幼儿", "健儿", "男儿", "胎儿", "宠儿", "患儿", "孩儿", "犬儿", "混血儿"}
 
 
-@dataclass
+@dataclass(slots=True)
 class _Token:
     char: str  # after NFKC / number reading: what is looked up
     shown: str  # the original text it stands for ("" for the 2nd+ piece of one original char)
@@ -78,7 +79,7 @@ class _Token:
     kind: str = ""  # number kind: "", "d" digits, "o" ordinal, "n" counted
 
 
-@dataclass
+@dataclass(slots=True)
 class _Rec:
     """One syllable being built."""
 
@@ -91,19 +92,30 @@ class _Rec:
     source: int
 
 
-def _fold(text: str) -> list[_Token]:
-    """NFKC per character, line breaks made ``\\n``, keeping each character's origin."""
+@functools.lru_cache(maxsize=4096)
+def _fold_char(ch: str) -> str:
+    return _PRE_FOLD.get(ch) or unicodedata.normalize("NFKC", ch) or ch
+
+
+def _fold(text: str, offset: int = 0) -> list[_Token]:
+    """NFKC per character, line breaks made ``\\n``, keeping each character's origin
+    (``offset`` is added to the indices)."""
     tokens: list[_Token] = []
+    append = tokens.append
     i = 0
-    while i < len(text):
+    n = len(text)
+    while i < n:
         ch = text[i]
         if ch in _LINE_BREAKS:
-            tokens.append(_Token("\n", "\n", i))
+            append(_Token("\n", "\n", i + offset))
             i += 2 if text.startswith("\r\n", i) else 1
             continue
-        folded = _PRE_FOLD.get(ch) or unicodedata.normalize("NFKC", ch) or ch
-        for k, piece in enumerate(folded):
-            tokens.append(_Token(piece, ch if k == 0 else "", i))
+        folded = _fold_char(ch)
+        if len(folded) == 1:
+            append(_Token(folded, ch, i + offset))
+        else:
+            for k, piece in enumerate(folded):
+                append(_Token(piece, ch if k == 0 else "", i + offset))
         i += 1
     return tokens
 
@@ -166,22 +178,29 @@ def _jieba():
     return jieba
 
 
-def _han_records(run: list[_Token], word_base: int, use_g2pm: bool, unknown: list[str]) -> list[_Rec]:
-    original = "".join(t.char for t in run)
+# One syllable of a Han run: (token indices it covers, citation reading, word number
+# in the run, word start, word end).
+_PlanSyl = tuple[tuple[int, ...], str, int, int, int]
+
+
+@functools.lru_cache(maxsize=4096)
+def _run_plan(original: str, use_g2pm: bool) -> tuple[str, tuple[_PlanSyl, ...], tuple[int, ...]]:
+    """Everything about a Han run that depends only on its characters, cached (runs repeat).
+
+    Returns the Simplified run, its syllables and the indices of characters without a reading.
+    """
     simplified = _convert_1to1(original, "tw2s")
     readings = read_run(simplified, original, use_g2pm)
-    recs: list[_Rec] = []
+    plan: list[list] = []
+    unknown: list[int] = []
     pos = 0
     for w, word in enumerate(_jieba().lcut(simplified, HMM=False)):
-        word_tokens = run[pos : pos + len(word)]
-        word_text = "".join(t.shown or t.char for t in word_tokens)
-        for k, tok in enumerate(word_tokens):
-            i = pos + k
+        end = pos + len(word)
+        for i in range(pos, end):
             reading = readings[i]
             char = simplified[i]
-            text = tok.shown or tok.char
             if not reading:
-                unknown.append(text)
+                unknown.append(i)
                 continue
             # pypinyin bakes 一/不 sandhi into some phrases (一百 yi4): back to citation tones.
             if char == "一" and reading in ("yi2", "yi4"):
@@ -190,22 +209,40 @@ def _han_records(run: list[_Token], word_base: int, use_g2pm: bool, unknown: lis
                 reading = "bu4"
             if (
                 char == "儿"
-                and recs
-                and recs[-1].word == word_base + w
-                and not recs[-1].cite[:-1].endswith("r")
+                and plan
+                and plan[-1][2] == w
+                and not plan[-1][1][:-1].endswith("r")
                 and (reading == "er5" or simplified[i - 1] in _ERHUA_BEFORE)
                 and word not in _NOT_ERHUA
                 and i > 0
                 and simplified[i - 1] != "儿"
             ):
-                prev = recs[-1]
-                base = prev.cite[:-1]
+                prev = plan[-1]
+                base = prev[1][:-1]
                 base = base[:-1] if base.endswith("r") else base
-                prev.cite = base + "r" + prev.cite[-1]
-                prev.text += text
+                prev[1] = base + "r" + prev[1][-1]
+                prev[0] = (*prev[0], i)
                 continue
-            recs.append(_Rec(text, char, reading, word_base + w, word_text, tok.kind, tok.source))
-        pos += len(word)
+            plan.append([(i,), reading, w, pos, end])
+        pos = end
+    return simplified, tuple(tuple(p) for p in plan), tuple(unknown)
+
+
+def _han_records(run: list[_Token], word_base: int, use_g2pm: bool, unknown: list[str]) -> list[_Rec]:
+    simplified, plan, missing = _run_plan("".join(t.char for t in run), use_g2pm)
+    texts = [t.shown or t.char for t in run]
+    unknown.extend(texts[i] for i in missing)
+    recs: list[_Rec] = []
+    word_text = ""
+    last_word = -1
+    for idx, cite, w, start, end in plan:
+        if w != last_word:
+            word_text = "".join(texts[start:end])
+            last_word = w
+        first = idx[0]
+        tok = run[first]
+        text = texts[first] if len(idx) == 1 else "".join(texts[k] for k in idx)
+        recs.append(_Rec(text, simplified[first], cite, word_base + w, word_text, tok.kind, tok.source))
     return recs
 
 
@@ -224,31 +261,38 @@ def _spellable(run: list[_Token]) -> bool:
     return letters.isupper() and len(letters) <= 8
 
 
-def _analyze(
-    text: str | bytes, encoding: str | None = None, use_g2pm: bool = False
-) -> tuple[list[tuple[Item, int]], list[str]]:
-    """Items with the index of the original character each came from (-1: from a number
-    or a pause), and the characters that were skipped."""
-    if isinstance(text, bytes | bytearray | memoryview):
-        text = decode_text(bytes(text), encoding)
-    if not isinstance(text, str):
-        raise TextInputError(f"the text must be str or bytes, not {type(text).__name__}")
-    if not text.strip():
-        raise TextInputError("the text is empty; type some Chinese characters to speak")
-    tokens = _spell_numbers(_fold(unicodedata.normalize("NFC", text)))
+#: Texts are read in chunks of about this many characters, cut only after a sentence end
+#: (。！？!? or a line break) that a Han character follows: no number, pause run or clause
+#: spans such a cut, so the result is the same as in one piece while the intermediate
+#: structures (tokens, records) stay the size of one chunk.
+CHUNK_CHARS = 2000
+_CUT_RE = re.compile("(?<=[。！？!?\n\uff0e\uff61])(?=" + _HAN_RE.pattern + ")")
 
-    # Pass 1: clauses of syllable records, separated by pauses.
+
+def _chunks(text: str):
+    """(offset, piece) of ``text`` cut at sentence ends, pieces of about CHUNK_CHARS."""
+    start = 0
+    n = len(text)
+    while n - start > CHUNK_CHARS:
+        m = _CUT_RE.search(text, start + CHUNK_CHARS)
+        if m is None:
+            break
+        yield start, text[start : m.start()]
+        start = m.start()
+    yield start, text[start:]
+
+
+def _clauses(tokens: list[_Token], state: dict, use_g2pm: bool, skipped: list[str], unknown: list[str]):
+    """Pass 1 over one chunk: clauses of syllable records, separated by pauses."""
     parts: list[list[_Rec] | Pause] = [[]]
-    skipped: list[str] = []
-    unknown: list[str] = []
-    word = 0
+    word = state["word"]
     i = 0
     n = len(tokens)
     while i < n:
         tok = tokens[i]
         clause = parts[-1]
         if _HAN_RE.match(tok.char):
-            j = i
+            j = i + 1
             while j < n and _HAN_RE.match(tokens[j].char):
                 j += 1
             assert isinstance(clause, list)
@@ -282,34 +326,64 @@ def _analyze(
         if tok.shown and not c.isspace() and not unicodedata.category(c).startswith(("P", "Z", "C")):
             skipped.append(tok.shown)
         i += 1
+    state["word"] = word
+    return parts
+
+
+def _analyze(
+    text: str | bytes, encoding: str | None = None, use_g2pm: bool = False
+) -> tuple[list[tuple[Item, int]], list[str]]:
+    """Items with the index of the original character each came from (-1: from a number
+    or a pause), and the characters that were skipped."""
+    skipped: list[str] = []
+    items = list(_generate(text, encoding, use_g2pm, skipped))
+    return items, skipped
+
+
+def _generate(
+    text: str | bytes, encoding: str | None, use_g2pm: bool, skipped: list[str]
+) -> Iterator[tuple[Item, int]]:
+    """Yield (item, source index) chunk by chunk; ``skipped`` is filled on the way."""
+    if isinstance(text, bytes | bytearray | memoryview):
+        text = decode_text(bytes(text), encoding)
+    if not isinstance(text, str):
+        raise TextInputError(f"the text must be str or bytes, not {type(text).__name__}")
+    if not text.strip():
+        raise TextInputError("the text is empty; type some Chinese characters to speak")
+    normalized = unicodedata.normalize("NFC", text)
+
+    unknown: list[str] = []
+    any_items = False
+    pending: list[Pause] = []
+    state = {"word": 0}
+    for offset, piece in _chunks(normalized):
+        parts = _clauses(_spell_numbers(_fold(piece, offset)), state, use_g2pm, skipped, unknown)
+        # Pass 2: sandhi per clause; neighbouring pauses merge (longest wins).
+        for part in parts:
+            if isinstance(part, Pause):
+                pending.append(part)
+                continue
+            if not part:
+                continue
+            if pending and any_items:
+                yield Pause("".join(p.text for p in pending), max(p.seconds for p in pending)), -1
+            pending.clear()
+            spoken = apply_sandhi([r.char for r in part], [r.cite for r in part], [r.word for r in part],
+                                  [r.kind for r in part])  # fmt: skip
+            for rec, said in zip(part, spoken, strict=True):
+                initial, final, zhuyin = syllable_parts(rec.cite)
+                syl = Syllable(rec.text, rec.cite, said, initial, final, zhuyin, rec.word_text)
+                yield syl, rec.source
+            any_items = True
+        del parts
     if unknown:
         _log.warning("no reading known for %s; skipped", " ".join(dict.fromkeys(unknown)))
         skipped.extend(unknown)
 
-    # Pass 2: sandhi per clause; neighbouring pauses merge (longest wins).
-    items: list[tuple[Item, int]] = []
-    pending: list[Pause] = []
-    for part in parts:
-        if isinstance(part, Pause):
-            pending.append(part)
-            continue
-        if not part:
-            continue
-        if pending and items:
-            items.append((Pause("".join(p.text for p in pending), max(p.seconds for p in pending)), -1))
-        pending.clear()
-        spoken = apply_sandhi([r.char for r in part], [r.cite for r in part], [r.word for r in part],
-                              [r.kind for r in part])  # fmt: skip
-        for rec, said in zip(part, spoken, strict=True):
-            initial, final, zhuyin = syllable_parts(rec.cite)
-            syl = Syllable(rec.text, rec.cite, said, initial, final, zhuyin, rec.word_text)
-            items.append((syl, rec.source))
-
-    if not items:
+    if not any_items:
         shown = text.strip()
         shown = shown if len(shown) <= 30 else shown[:27] + "..."
         raise TextInputError(f"nothing speakable in {shown!r}; type Chinese characters or capital letters")
-    return items, skipped
 
 
 def to_items(text: str | bytes, *, encoding: str | None = None, g2pm: bool = False) -> tuple[Item, ...]:
@@ -344,8 +418,7 @@ def to_items(text: str | bytes, *, encoding: str | None = None, g2pm: bool = Fal
     TextInputError
         The text is empty, undecodable, or has nothing to speak.
     """
-    items, _ = _analyze(text, encoding, g2pm)
-    return tuple(item for item, _ in items)
+    return tuple(item for item, _ in _generate(text, encoding, g2pm, []))
 
 
 def skipped_characters(text: str | bytes, *, encoding: str | None = None) -> tuple[str, ...]:
