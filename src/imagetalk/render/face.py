@@ -493,7 +493,8 @@ class FaceRenderer:
         eye, a limited distance up, down and beyond the corners.
         Returns two (n, 2) runs ``(x, y)``, left to right.
         """
-        src = self._src.astype(np.float32)
+        # uint8, converted per column: a float copy of a 4096 px picture would cost 200 MB.
+        src = self._src
         hh, ww = src.shape[:2]
         ux, uy = _run(upper)
         lx, ly = _run(lower)
@@ -505,8 +506,9 @@ class FaceRenderer:
         bx0, bx1 = int(max(mid - 0.25 * width, 0)), int(min(mid + 0.25 * width, ww - 1)) + 1
         by0 = int(min(max(ly.max() + 0.15 * width, 0), hh - 1))
         by1 = int(min(max(ly.max() + 0.35 * width, by0 + 1), hh))
-        skin_px = src[by0:by1, bx0:bx1].reshape(-1, 3)
-        skin = np.median(skin_px, axis=0) if len(skin_px) else src[int(ly.max()), int(mid)]
+        skin_px = src[by0:by1, bx0:bx1].reshape(-1, 3).astype(np.float32)
+        skin = (np.median(skin_px, axis=0) if len(skin_px) else
+                src[int(ly.max()), int(mid)].astype(np.float32))
         spread = float(np.median(np.abs(skin_px - skin).sum(axis=1))) if len(skin_px) else 0.0
         thr = max(60.0, 5.0 * spread)
         up_lim, down_lim = 0.15 * width, 0.08 * width
@@ -517,7 +519,7 @@ class FaceRenderer:
             yl = float(np.interp(xc, lx, ly))
             y_mid = int(round((yu + yl) / 2))
             t, b = yu, yl
-            column = src[:, x]
+            column = src[:, x].astype(np.float32)
             far = np.abs(column - skin).sum(axis=1) > thr
             y = min(int(np.floor(yu)), hh - 1)
             while y > max(yu - up_lim, 0) and (far[y] or (y > 0 and far[y - 1])):
