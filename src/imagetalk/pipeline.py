@@ -391,8 +391,13 @@ def pose_at(poser: Poser, timeline: Timeline, time_s: float) -> np.ndarray:
         vertices = vertices + min(speaking, 1.0) * poser.closure_px
     vertices = move_head(vertices, poser.moving, poser.centre_px, poser.radius_px, head_at(timeline.head, time_s),
                          poser.depth)
-    return perturb(vertices, poser.moving, poser.centre_px, poser.radius_px, time_s, timeline.jitter_px,
-                   timeline.seed)
+    vertices = perturb(vertices, poser.moving, poser.centre_px, poser.radius_px, time_s, timeline.jitter_px,
+                       timeline.seed)
+    # A face that touches the picture's edge (a chin on the bottom row) must not be pulled past it: what lies
+    # beyond the edge is unknown, and sampling it smears the edge row into streaks.
+    width, height = poser.face.mask.image_size_px
+    vertices[poser.moving] = np.clip(vertices[poser.moving], 0.0, [width - 1.0, height - 1.0])
+    return vertices
 
 
 def renderer(face: Face, timeline: Timeline, settings: Settings = Settings(), pool: ExpressionPool | None = None
