@@ -260,3 +260,18 @@ def test_serve_refuses_a_busy_or_bad_port_in_one_line():
             serve("127.0.0.1", port)
     with pytest.raises(SettingsError, match="out of range"):
         serve("127.0.0.1", 70000)
+
+
+def test_idle_sessions_are_dropped_without_waiting_for_a_request(astronaut):
+    import time
+
+    import imagetalk
+    from imagetalk.web.sessions import SessionStore
+
+    store = SessionStore(max_sessions=4, idle_s=0.2)
+    store.create(imagetalk.fit_face(astronaut), b"png")
+    assert len(store) == 1
+    deadline = time.monotonic() + 5
+    while len(store) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert len(store) == 0

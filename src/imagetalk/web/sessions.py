@@ -8,6 +8,9 @@ least recently used goes first.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import gc
 import secrets
 import threading
 import time
@@ -75,6 +78,12 @@ class Session:
             self.utterances.popitem(last=False)
 
 
+def _release_memory() -> None:
+    """Ask glibc to return freed memory to the system (elsewhere a no-op)."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+
+
 class SessionStore:
     """Sessions by random id, least recently used first out."""
 
@@ -83,6 +92,25 @@ class SessionStore:
         self.idle_s = idle_s
         self._sessions: OrderedDict[str, Session] = OrderedDict()
         self._lock = threading.Lock()
+        # Expiry must not wait for the next request: an idle server would keep every face and video.
+        sweeper = threading.Thread(target=self._sweep_forever, name="imagetalk-session-sweeper", daemon=True)
+        sweeper.start()
+
+    def _sweep_forever(self) -> None:
+        while True:
+            time.sleep(min(max(self.idle_s / 4, 0.05), 60.0))
+            self.sweep()
+
+    def sweep(self) -> int:
+        """Drop expired sessions now and give their memory back to the system; returns how many went."""
+        with self._lock:
+            before = len(self._sessions)
+            self._expire()
+            dropped = before - len(self._sessions)
+        if dropped:
+            gc.collect()
+            _release_memory()
+        return dropped
 
     def __len__(self) -> int:
         return len(self._sessions)
