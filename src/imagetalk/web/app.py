@@ -346,6 +346,19 @@ def create_app(max_sessions: int = 8, idle_s: float = 30 * 60) -> FastAPI:
     async def crash(_request, exc: Exception):
         return error(500, f"internal error ({type(exc).__name__}); please report it")
 
+    @app.middleware("http")
+    async def still_in_use(request, call_next):
+        # A session is busy, not idle, while a request on it runs (a long video render must not expire it).
+        parts = request.url.path.split("/")
+        session_id = parts[3] if len(parts) > 3 and parts[1:3] == ["api", "s"] else None
+        if session_id is None:
+            return await call_next(request)
+        store.begin(session_id)
+        try:
+            return await call_next(request)
+        finally:
+            store.end(session_id)
+
     def session_of(session_id: str) -> Session:
         session = store.get(session_id)
         if session is None:

@@ -92,6 +92,7 @@ class SessionStore:
         self.idle_s = idle_s
         self._sessions: OrderedDict[str, Session] = OrderedDict()
         self._lock = threading.Lock()
+        self._busy: dict[str, int] = {}  # requests in flight per session id
         # Expiry must not wait for the next request: an idle server would keep every face and video.
         sweeper = threading.Thread(target=self._sweep_forever, name="imagetalk-session-sweeper", daemon=True)
         sweeper.start()
@@ -133,7 +134,25 @@ class SessionStore:
                 self._sessions.move_to_end(session_id)
             return session
 
+    def begin(self, session_id: str) -> None:
+        """A request on this session has started: it is busy, not idle, until :meth:`end`."""
+        with self._lock:
+            self._busy[session_id] = self._busy.get(session_id, 0) + 1
+
+    def end(self, session_id: str) -> None:
+        """A request on this session has ended: its idle time starts now."""
+        with self._lock:
+            left = self._busy.get(session_id, 1) - 1
+            if left > 0:
+                self._busy[session_id] = left
+            else:
+                self._busy.pop(session_id, None)
+            session = self._sessions.get(session_id)
+            if session is not None:
+                session.last_used = time.monotonic()
+
     def _expire(self) -> None:
         cutoff = time.monotonic() - self.idle_s
-        for key in [key for key, session in self._sessions.items() if session.last_used < cutoff]:
+        for key in [key for key, session in self._sessions.items()
+                    if session.last_used < cutoff and key not in self._busy]:
             del self._sessions[key]
