@@ -287,7 +287,7 @@ def pad_speech(speech: Speech, lead_s: float = 0.25, tail_s: float = 0.35) -> Sp
     """
     lead = round(lead_s * speech.sample_rate)
     tail = round(tail_s * speech.sample_rate)
-    audio = np.concatenate([np.zeros(lead, np.float32), speech.audio.astype(np.float32),
+    audio = np.concatenate([np.zeros(lead, np.float32), np.asarray(speech.audio, np.float32),
                             np.zeros(tail, np.float32)])
     spans = tuple((start + lead / speech.sample_rate, end + lead / speech.sample_rate)
                   for start, end in speech.spans_s)

@@ -77,9 +77,8 @@ def _encode(path: Path, frames: Iterable[np.ndarray], n_frames: int, fps: int, a
     instead of piling up; libx264 releases the GIL, so the two overlap.
     """
     total_samples = round(n_frames * sample_rate / fps)
-    samples = np.zeros(total_samples, dtype=np.float32)
-    used = min(total_samples, len(audio))
-    samples[:used] = audio[:used]
+    # No padded copy of the whole track: chunks are cut from it, and silence fills out the last ones.
+    samples = np.asarray(audio, dtype=np.float32)
     queue: Queue[np.ndarray | None] = Queue(maxsize=_QUEUE_FRAMES)
     failure: list[BaseException] = []
     with av.open(str(path), mode="w", format="mp4") as container:
@@ -87,8 +86,8 @@ def _encode(path: Path, frames: Iterable[np.ndarray], n_frames: int, fps: int, a
         encoder = threading.Thread(target=_encode_video, args=(container, queue, fps, failure), daemon=True)
         # The sound is known before the first frame: encode it meanwhile, mux it at the end.
         audio_packets: list = []
-        audio_thread = threading.Thread(target=_encode_audio, args=(sound, samples, sample_rate, audio_packets),
-                                        daemon=True)
+        audio_thread = threading.Thread(target=_encode_audio,
+                                        args=(sound, samples, total_samples, sample_rate, audio_packets), daemon=True)
         audio_thread.start()
         bar = tqdm(total=n_frames, unit="frame", desc="rendering", disable=not progress, leave=False)
         written = 0
@@ -117,9 +116,14 @@ def _encode(path: Path, frames: Iterable[np.ndarray], n_frames: int, fps: int, a
             container.mux(packet)
 
 
-def _encode_audio(sound, samples: np.ndarray, sample_rate: int, packets: list) -> None:
-    for start in range(0, len(samples), _AAC_FRAME):
-        frame = av.AudioFrame.from_ndarray(samples[None, start:start + _AAC_FRAME], format="flt", layout="mono")
+def _encode_audio(sound, samples: np.ndarray, total: int, sample_rate: int, packets: list) -> None:
+    """Encode exactly ``total`` samples: the track, cut or padded with silence to the video's length."""
+    for start in range(0, total, _AAC_FRAME):
+        size = min(_AAC_FRAME, total - start)
+        chunk = samples[start:start + size]
+        if len(chunk) < size:
+            chunk = np.concatenate([chunk, np.zeros(size - len(chunk), np.float32)])
+        frame = av.AudioFrame.from_ndarray(np.ascontiguousarray(chunk)[None, :], format="flt", layout="mono")
         frame.sample_rate = sample_rate
         frame.pts = start
         frame.time_base = Fraction(1, sample_rate)
