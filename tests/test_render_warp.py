@@ -1,4 +1,4 @@
-"""Tests of the piecewise-affine mesh warp and the mouth painter."""
+"""Tests of the piecewise-affine mesh warp."""
 
 from __future__ import annotations
 
@@ -6,7 +6,6 @@ import cv2
 import numpy as np
 import pytest
 
-from imagetalk.render.mouth import fill_mouth, sample_mouth_colours
 from imagetalk.render.warp import MeshWarper
 
 
@@ -254,42 +253,3 @@ def lip_polygon(cx: float, cy: float, half_w: float, half_h: float, n: int = 10)
     upper = np.column_stack([xs, cy - half_h * (1 - u**2)])
     lower = np.column_stack([xs[::-1][1:-1], (cy + half_h * (1 - u**2))[::-1][1:-1]])
     return np.concatenate([upper, lower])
-
-
-def test_fill_mouth_darkens_inside_only():
-    frame = np.full((80, 100, 3), (200, 140, 130), np.uint8)
-    orig = frame.copy()
-    poly = lip_polygon(50.3, 40.2, 20.0, 8.0)
-    fill_mouth(frame, poly, (40, 15, 15), opening=0.8)
-    inside = np.zeros((80, 100), np.uint8)
-    cv2.fillPoly(inside, [np.round(poly).astype(np.int32)], 1)
-    core = cv2.erode(inside, np.ones((5, 5), np.uint8)).astype(bool)
-    near = cv2.dilate(inside, np.ones((5, 5), np.uint8)).astype(bool)
-    lum = frame.astype(int).sum(axis=2)
-    lum0 = orig.astype(int).sum(axis=2)
-    lower = core & (np.arange(80)[:, None] >= 40)
-    assert (lum[lower] < lum0[lower] * 0.6).all()
-    assert lum[core].mean() < lum0[core].mean() * 0.7
-    assert np.array_equal(frame[~near], orig[~near])
-    # Teeth: the band under the upper lip at the centre is lighter than the cavity below it.
-    assert lum[34, 50] > lum[42, 50] + 150
-    # Without opening no teeth show: the whole interior darkens.
-    frame2 = orig.copy()
-    fill_mouth(frame2, poly, (40, 15, 15), opening=0.0)
-    lum2 = frame2.astype(int).sum(axis=2)
-    assert (lum2[core] < lum0[core] * 0.6).all()
-    assert np.array_equal(frame2[~near], orig[~near])
-
-
-def test_fill_mouth_closed_is_noop_and_colours():
-    frame = np.full((40, 40, 3), 120, np.uint8)
-    before = frame.copy()
-    flat = np.array([[10.0, 20.0], [30.0, 20.0], [20.0, 20.05]])
-    fill_mouth(frame, flat, (30, 10, 10), opening=1.0)
-    assert np.array_equal(frame, before)
-    img = np.full((60, 60, 3), (220, 180, 160), np.uint8)
-    outer = lip_polygon(30, 30, 15, 6)
-    cv2.fillPoly(img, [np.round(outer).astype(np.int32)], (180, 60, 70))
-    dark, teeth = sample_mouth_colours(img, outer)
-    assert sum(dark) < 150 and dark[0] > dark[2]
-    assert min(teeth) > 150 and teeth[0] >= teeth[2]

@@ -52,55 +52,30 @@ def example_faces() -> list[tuple[str, np.ndarray]]:
     return faces
 
 
-def _posed(face, offsets: np.ndarray) -> np.ndarray:
-    """One frame with the mask posed by ``offsets``, drawn as the renderer draws."""
-    from imagetalk.face.mask import expression_to_image, load_talk_mask
-    from imagetalk.render.mouth import fill_mouth, keep_source_interior, sample_mouth_colours
-    from imagetalk.render.warp import MeshWarper
-
-    generic = load_talk_mask()
-    vertices = expression_to_image(face.mask, offsets)
-    frame = MeshWarper(face.image, face.mask.vertices_px, face.mask.triangles).warp(vertices)
-    groups = generic.groups
-    inner = np.array(groups["inner_lip_upper"] + groups["inner_lip_lower"][-2:0:-1])
-    outer = np.array(groups["outer_lip_upper"] + groups["outer_lip_lower"][-2:0:-1])
-    dark, teeth = sample_mouth_colours(face.image, face.mask.vertices_px[outer])
-    height = np.ptp(face.mask.vertices_px[outer][:, 1]) or 1.0
-
-    def gap(v):
-        up, low = groups["inner_lip_upper"], groups["inner_lip_lower"]
-        return float(np.linalg.norm(v[low[len(low) // 2]] - v[up[len(up) // 2]]))
-
-    neutral_gap = gap(face.mask.vertices_px)
-    opening = (gap(vertices) - neutral_gap) / height
-    if opening > 0.02:
-        fill_mouth(frame, vertices[inner], dark, float(min(opening * 1.5, 1.0)), colour_teeth=teeth)
-        if neutral_gap > 0:  # a mouth open in the picture keeps its own teeth, as in the renderer
-            upper_middle = groups["inner_lip_upper"][len(groups["inner_lip_upper"]) // 2]
-            shift = vertices[upper_middle] - face.mask.vertices_px[upper_middle]
-            keep_source_interior(frame, face.image, face.mask.vertices_px[inner], vertices[inner], shift,
-                                 np.ones(2))
-    return frame
-
-
-def _mouth(face, shape: str) -> np.ndarray:
+def _cell(face, label: str) -> np.ndarray:
+    """One frame drawn by the real renderer: a mouth shape held, a half-closed blink, or an emotion."""
     from imagetalk import pipeline
     from imagetalk.animate.life import LifeSettings
-    from imagetalk.types import MouthKey, Timeline
+    from imagetalk.types import EmotionSegment, MouthKey, Timeline
 
     still = pipeline.Settings(life=LifeSettings(blink=False, head=0.0, jitter_px=0.0))
-    frame_at = pipeline.renderer(face, Timeline(1.0, (MouthKey(0.0, shape),)), still)
-    return frame_at(0.5)
+    if label in MOUTHS:
+        timeline = Timeline(1.0, (MouthKey(0.0, label),))
+    elif label == "blink":
+        # A blink starting at 0.47 s is half closed at 0.5 s (its lids close in 60 ms).
+        timeline = Timeline(1.0, (MouthKey(0.0, "rest"),), blinks_s=(0.47,))
+    else:
+        timeline = Timeline(1.0, (MouthKey(0.0, "rest"),), emotions=(EmotionSegment(-1.0, 2.0, label, 1.0),))
+    return pipeline.renderer(face, timeline, still)(0.5)
 
 
 def render_row(name: str, image: np.ndarray) -> tuple[np.ndarray, str]:
     """One row of cells for one face, and how it was fitted."""
     from imagetalk.errors import FaceNotFoundError
-    from imagetalk.face.mask import fit_image, load_expressions, load_talk_mask
+    from imagetalk.face.mask import fit_image, load_talk_mask
     from imagetalk.pipeline import Face
 
     generic = load_talk_mask()
-    pool = load_expressions()
     height, width = image.shape[:2]
     image = np.ascontiguousarray(image[: height - height % 2, : width - width % 2])
     try:
@@ -116,15 +91,7 @@ def render_row(name: str, image: np.ndarray) -> tuple[np.ndarray, str]:
     box = np.array([cx - side / 2, cy - side / 2, cx + side / 2, cy + side / 2])
     cells = []
     for label in MOUTHS + OTHERS:
-        if label in MOUTHS:
-            try:
-                frame = _mouth(face, label)
-            except Exception as error:  # the renderer belongs to another stage; do not stop the sheet
-                logging.warning("renderer failed on %s (%s); posing directly", label, error)
-                frame = _posed(face, pool.offsets[label])
-        else:
-            weight = 0.5 if label == "blink" else 1.0
-            frame = _posed(face, weight * pool.offsets[label])
+        frame = _cell(face, label)
         crop = _crop(frame, box)
         cv2.putText(crop, label, (3, CELL - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 0), 1, cv2.LINE_AA)
         cells.append(crop)
