@@ -17,7 +17,8 @@ from importlib import resources
 from pathlib import Path
 from typing import NoReturn
 
-from imagetalk.errors import ImageTalkError, OutputError, SettingsError, TextInputError
+from imagetalk.errors import ImageTalkError, SettingsError, TextInputError
+from imagetalk.files import check_output_path
 
 _EPILOG = """\
 examples:
@@ -251,14 +252,7 @@ def _check_output(path: str, *inputs: str | None) -> None:
     for source in inputs:
         if source and Path(source).exists() and target.exists() and os.path.samefile(source, target):
             raise SettingsError(f"the output {path!r} is the input file; choose another output path")
-    if target.is_dir():
-        raise OutputError(f"the output {path!r} is a folder; give a file name such as {path}/out.mp4")
-    if target.parent.exists() and not target.parent.is_dir():
-        raise OutputError(f"cannot write {path!r}: {str(target.parent)!r} is a file, not a folder; choose another "
-                          "path")
-    if not target.parent.is_dir():
-        raise OutputError(f"cannot write {path!r}: the folder {str(target.parent)!r} does not exist; create "
-                          "it or choose another path")
+    check_output_path(target)
 
 
 def _run_say(args: argparse.Namespace, image_path: str, text: str | None, face_args: argparse.Namespace | None

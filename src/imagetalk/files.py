@@ -17,7 +17,7 @@ from typing import Any
 
 from imagetalk.errors import ImageTalkError, OutputError
 
-__all__ = ["atomic_path", "read_json"]
+__all__ = ["atomic_path", "check_output_path", "read_json"]
 
 
 #: A temporary file this old was left by a killed process (SIGKILL cannot be caught): it is removed.
@@ -30,6 +30,25 @@ def _sweep_stale_parts(target: Path) -> None:
         with contextlib.suppress(OSError):
             if now - stale.stat().st_mtime > _STALE_PART_S:
                 stale.unlink()
+
+
+def check_output_path(path: str | os.PathLike[str]) -> None:
+    """Refuse, before any work, an output path that cannot be a file: a folder, or under a missing folder or a file.
+
+    Raises
+    ------
+    OutputError
+        Naming the path and what to do instead.
+    """
+    target = Path(path)
+    if target.is_dir():
+        raise OutputError(f"the output {str(target)!r} is a folder; give a file name such as {target}/out.mp4")
+    if target.parent.exists() and not target.parent.is_dir():
+        raise OutputError(f"cannot write {str(target)!r}: {str(target.parent)!r} is a file, not a folder; choose "
+                          "another path")
+    if not target.parent.is_dir():
+        raise OutputError(f"cannot write {str(target)!r}: the folder {str(target.parent)!r} does not exist; "
+                          "create it or choose another path")
 
 
 @contextlib.contextmanager
@@ -56,9 +75,7 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         If the folder does not exist or cannot be written to.
     """
     target = Path(path)
-    if not target.parent.is_dir():
-        raise OutputError(f"cannot write {str(target)!r}: the folder {str(target.parent)!r} does not exist; "
-                          "create it or choose another path")
+    check_output_path(target)
     _sweep_stale_parts(target)
     try:
         handle, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}.", suffix=f".part{target.suffix}")

@@ -72,7 +72,7 @@ __all__ = [
     "read_face", "fit_face", "load_talk_mask", "expression_pool",
     "speak", "speak_stream", "pad_speech", "animate", "idle_timeline",
     "Poser", "pose_at", "renderer", "say", "video_of", "replay", "load_timeline",
-    "write_exports", "items_json", "reading_line", "timeline_json", "save_mask", "save_preview",
+    "write_exports", "items_json", "reading_line", "save_mask", "save_preview",
 ]
 
 _MAX_DEFAULT_SIDE = 1920
@@ -540,11 +540,6 @@ def reading_line(text: str, script: str | None = None) -> str:
     items = tuple(dataclasses.replace(item, text=display_text(item.text, script)) if isinstance(item, Syllable)
                   else item for item in to_items(text))
     return format_reading(items)
-
-
-def timeline_json(timeline: Timeline) -> dict[str, object]:
-    """A timeline as a JSON-ready dictionary: ``duration`` and ``syllables`` (times in seconds), and the rest."""
-    return timeline_to_json(timeline)
 
 
 def save_mask(face: Face, path: str | os.PathLike[str]) -> None:
