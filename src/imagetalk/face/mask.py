@@ -9,6 +9,7 @@ can be turned into pixels for any face (paper §2.1, §5.2).
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import math
@@ -78,7 +79,9 @@ _EYELID_PAIRS = ((246, 7), (161, 144), (159, 145), (157, 153), (173, 155),
                  (466, 249), (388, 373), (386, 374), (384, 380), (398, 382))
 
 
+@functools.lru_cache(maxsize=8)
 def _data_text(name: str) -> str:
+    # Package data never changes while running: read each file once, however many faces are posed.
     return resources.files("imagetalk").joinpath("data", name).read_text(encoding="utf-8")
 
 
