@@ -127,7 +127,8 @@ class SessionStore:
 
     def get(self, session_id: str) -> Session | None:
         with self._lock:
-            self._expire()
+            # The request asking for this session is itself in flight: that alone does not keep it alive.
+            self._expire(asking=session_id)
             session = self._sessions.get(session_id)
             if session is not None:
                 session.last_used = time.monotonic()
@@ -151,8 +152,9 @@ class SessionStore:
             if session is not None:
                 session.last_used = time.monotonic()
 
-    def _expire(self) -> None:
+    def _expire(self, asking: str | None = None) -> None:
+        """Drop idle sessions, but none with a request in flight other than ``asking``'s own lookup."""
         cutoff = time.monotonic() - self.idle_s
         for key in [key for key, session in self._sessions.items()
-                    if session.last_used < cutoff and key not in self._busy]:
+                    if session.last_used < cutoff and self._busy.get(key, 0) <= (key == asking)]:
             del self._sessions[key]
