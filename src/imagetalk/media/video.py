@@ -25,6 +25,7 @@ __all__ = ["frame_count", "write_mp4"]
 
 _AAC_FRAME = 1024  # samples per AAC frame
 _QUEUE_FRAMES = 8  # frames waiting for the encoder: enough to overlap, few enough to stay small
+_QUEUE_BYTES = 24 * 1024 * 1024  # ... and at most about this much of them
 
 
 def frame_count(duration_s: float, fps: int) -> int:
@@ -79,7 +80,7 @@ def _encode(path: Path, frames: Iterable[np.ndarray], n_frames: int, fps: int, a
     total_samples = round(n_frames * sample_rate / fps)
     # No padded copy of the whole track: chunks are cut from it, and silence fills out the last ones.
     samples = np.asarray(audio, dtype=np.float32)
-    queue: Queue[np.ndarray | None] = Queue(maxsize=_QUEUE_FRAMES)
+    queue: Queue[np.ndarray | None] = Queue(maxsize=_QUEUE_FRAMES)  # re-bounded by bytes at the first frame
     failure: list[BaseException] = []
     with av.open(str(path), mode="w", format="mp4") as container:
         sound = container.add_stream("aac", rate=sample_rate, layout="mono")
@@ -94,6 +95,9 @@ def _encode(path: Path, frames: Iterable[np.ndarray], n_frames: int, fps: int, a
         try:
             encoder.start()
             for rgb in frames:
+                if written == 0:
+                    # Big frames wait in fewer numbers: keep the queue near _QUEUE_BYTES whatever the size.
+                    queue.maxsize = max(2, min(_QUEUE_FRAMES, _QUEUE_BYTES // max(rgb.nbytes, 1)))
                 while not failure:
                     try:
                         queue.put(rgb, timeout=0.2)
