@@ -1,21 +1,25 @@
 """Text-stage benchmark: CPP polyphone accuracy, everyday-sentence accuracy, speed, memory.
 
-Run: ``python benchmarks/bench_text.py [--g2pm] [--limit N]``. Prints a table.
+Run: ``python benchmarks/bench_text.py [--limit N] [--repeat K]``. Prints a table comparing the
+default (the g2pM hybrid) with pypinyin alone.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
 import tracemalloc
 from pathlib import Path
 
-from imagetalk.text.syllables import _analyze, _run_plan, to_items
+from imagetalk.text import polyphone
+from imagetalk.text.syllables import _analyze, _run_plan, _simplified, to_items
 from imagetalk.types import Syllable
 
 ROOT = Path(__file__).resolve().parents[1]
 CPP_DIR = Path("/work/shared/data/cpp")
 EVERYDAY = ROOT / "tests" / "fixtures" / "text" / "everyday.tsv"
+POLYPHONES = ROOT / "tests" / "fixtures" / "text" / "everyday_polyphones.tsv"
 
 
 def cpp_accuracy(use_g2pm: bool, limit: int | None = None) -> tuple[float, int]:
@@ -53,8 +57,28 @@ def everyday_accuracy(use_g2pm: bool) -> dict[str, tuple[float, int]]:
     return out
 
 
+def everyday_polyphone_accuracy(use_g2pm: bool) -> dict[str, tuple[float, int]]:
+    """Share of everyday sentences whose marked polyphone gets the hand label: dev, held-out."""
+    counts = {"dev": [0, 0], "held-out": [0, 0]}
+    part = "dev"
+    for line in POLYPHONES.read_text(encoding="utf-8").splitlines():
+        if line.startswith("#"):
+            part = "held-out" if line.startswith("# held-out") else part
+            continue
+        raw, gold = line.split("\t")
+        target = raw.index("\u2581")
+        items, _ = _analyze(raw.replace("\u2581", ""), use_g2pm=use_g2pm)
+        got = [it.pinyin for it, src in items if isinstance(it, Syllable) and src == target]
+        counts[part][0] += bool(got) and got[0] == gold.strip()
+        counts[part][1] += 1
+    return {k: (c[0] / c[1], c[1]) for k, c in counts.items()}
+
+
 def _timed(text: str, use_g2pm: bool) -> tuple[float, float]:
-    _run_plan.cache_clear()  # cold: only repetitions inside the text itself hit the cache
+    # Cold: only repetitions inside the text itself hit the caches.
+    _run_plan.cache_clear()
+    _simplified.cache_clear()
+    polyphone._ANSWERS.clear()
     t = time.perf_counter()
     items, _ = _analyze(text, use_g2pm=use_g2pm)
     dt = time.perf_counter() - t
@@ -102,21 +126,30 @@ def memory_kib(length: int) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--limit", type=int, default=None, help="only the first N CPP sentences")
+    ap.add_argument("--repeat", type=int, default=3, help="speed runs per configuration (median reported)")
     args = ap.parse_args()
-    rows = []
-    for use in (False, True):
-        name = "pypinyin+overrides" + (" +g2pM hybrid" if use else "")
-        cpp, n = cpp_accuracy(use, args.limit)
-        ev = everyday_accuracy(use)
-        sps, t10k = speed(use)
-        usps, ut10k = speed_unique(use)
-        rows.append((name, cpp, n, ev, sps, t10k, usps, ut10k))
-    print(f"{'config':30} {'CPP':>8} {'every-dev':>10} {'held-out':>9} {'all':>7} {'syl/s':>9} {'10k chars':>9}"
-          f" {'unique syl/s':>12} {'10k':>6}")
-    for name, cpp, _n, ev, sps, t10k, usps, ut10k in rows:
-        print(f"{name:30} {cpp:8.2%} {ev['dev'][0]:10.2%} {ev['held-out'][0]:9.2%} {ev['all'][0]:7.2%}"
-              f" {sps:9.0f} {t10k:8.2f}s {usps:12.0f} {ut10k:5.2f}s")
-    print(f"(CPP n={rows[0][2]}, everyday syllables n={rows[0][3]['all'][1]}; speed with cold per-run cache)")
+    configs = {False: "pypinyin+overrides+rules", True: "+ g2pM hybrid (default)"}
+    acc = {use: (cpp_accuracy(use, args.limit), everyday_accuracy(use), everyday_polyphone_accuracy(use))
+           for use in configs}  # fmt: skip
+    # Speed: the configurations alternate, so both see the same machine load; the ratio
+    # to the pypinyin-only baseline of the same run is what to compare between machines.
+    runs: dict[bool, list[tuple[float, float, float, float]]] = {use: [] for use in configs}
+    for _ in range(args.repeat):
+        for use in configs:
+            runs[use].append((*speed(use), *speed_unique(use)))
+    med = {use: [statistics.median(r[k] for r in runs[use]) for k in range(4)] for use in configs}
+    print(f"{'config':26} {'CPP':>7} {'spoken dev':>10} {'held-out':>8} {'poly dev':>8} {'poly held':>9}"
+          f" {'syl/s':>7} {'10k':>6} {'unique syl/s':>12} {'10k':>6} {'ratio':>6}")
+    for use, name in configs.items():
+        (cpp, _n), ev, poly = acc[use]
+        sps, t10k, usps, ut10k = med[use]
+        print(f"{name:26} {cpp:7.2%} {ev['dev'][0]:10.2%} {ev['held-out'][0]:8.2%} {poly['dev'][0]:8.2%}"
+              f" {poly['held-out'][0]:9.2%} {sps:7.0f} {t10k:5.2f}s {usps:12.0f} {ut10k:5.2f}s"
+              f" {usps / med[False][2]:6.2f}")
+    (_, n), ev, poly = acc[False]
+    print(f"(CPP n={n}; everyday spoken syllables dev/held-out n={ev['dev'][1]}/{ev['held-out'][1]}; "
+          f"everyday polyphones dev/held-out n={poly['dev'][1]}/{poly['held-out'][1]}; speed: median of "
+          f"{args.repeat}, cold caches; ratio = unique-prose speed / the baseline's in this run)")
     for length in (1000, 10000, 100000):
         out, extra = memory_kib(length)
         print(f"memory, {length:6d} characters: output {out:8.0f} KiB ({out * 1024 / length:4.0f} B/char),"

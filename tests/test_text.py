@@ -306,15 +306,13 @@ def test_decode_invalid_bytes_names_offset():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("use_g2pm", "minimum"), [(False, 0.875), (True, 0.95)])
+@pytest.mark.parametrize(("use_g2pm", "minimum"), [(True, 0.95), (False, 0.875)])
 def test_cpp_polyphone_benchmark(use_g2pm, minimum):
     """Reading of the one polyphonic target character per sentence, CPP test split (full run).
 
-    The default (pypinyin + overrides + rules, 87.96 %) is guarded against regressions;
-    the 95 % target is met with the g2pM hybrid (``g2pm=True``, 96.90 %).
+    The default, the g2pM hybrid, must reach the 95 % target (96.90 % measured);
+    pypinyin with our overrides and rules alone (87.96 %) is guarded against regressions.
     """
-    if use_g2pm:
-        pytest.importorskip("g2pM")
     sent_path, label_path = CPP_DIR / "test.sent", CPP_DIR / "test.lb"
     if not (sent_path.is_file() and label_path.is_file()):
         pytest.skip(f"CPP benchmark not found in {CPP_DIR}")

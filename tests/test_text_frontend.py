@@ -121,7 +121,7 @@ def test_letters_spelled():
 
 def test_unknown_character_warns(caplog):
     with caplog.at_level(logging.WARNING):
-        assert cited("你\U00020002好") == ["ni3", "hao3"]
+        assert cited("你好\U00020002") == ["ni3", "hao3"]
     assert "\U00020002" in caplog.text
 
 

@@ -5,8 +5,6 @@ from __future__ import annotations
 import tracemalloc
 from pathlib import Path
 
-import pytest
-
 from imagetalk.text import polyphone, syllables, to_items
 from imagetalk.text.syllables import _analyze, _run_plan
 from imagetalk.types import Syllable
@@ -83,25 +81,41 @@ def test_intermediate_memory_does_not_grow_with_length():
 
 
 def test_hybrid_keeps_phrases_rules_and_overrides():
-    pytest.importorskip("g2pM")
-    # Phrase matches, overrides and context rules are pypinyin's / ours whatever g2pM says.
+    # Phrase matches, overrides and context rules are pypinyin's / ours whatever the model says.
     for text in ("我們一起去看電影吧。", "她長得很漂亮。", "我昨天没睡好。", "我的行李太重了。", "銀行在哪裡？"):
-        plain = [s.pinyin for s in to_items(text) if isinstance(s, Syllable)]
-        hybrid = [s.pinyin for s in to_items(text, g2pm=True) if isinstance(s, Syllable)]
+        plain = [s.pinyin for s in to_items(text, g2pm=False) if isinstance(s, Syllable)]
+        hybrid = [s.pinyin for s in to_items(text) if isinstance(s, Syllable)]
         assert plain == hybrid, text
 
 
-def test_hybrid_asks_g2pm_only_for_polyphones_outside_phrases(monkeypatch):
-    pytest.importorskip("g2pM")
+def test_hybrid_decides_polyphones_outside_phrases():
+    # pypinyin alone reads these characters by their commonest reading; the model reads the context.
+    for text, char, reading in (("衣服已經乾了。", "乾", "gan1"), ("他被選為班長。", "為", "wei2")):
+        got = {s.text: s.pinyin for s in to_items(text) if isinstance(s, Syllable)}
+        alone = {s.text: s.pinyin for s in to_items(text, g2pm=False) if isinstance(s, Syllable)}
+        assert got[char] == reading, text
+        assert alone[char] != reading, text
+
+
+def test_model_is_asked_once_per_chunk_and_only_about_polyphones(monkeypatch):
+    from imagetalk.text.g2pm import PolyphoneModel
+
     calls = []
-    real = polyphone._g2pm_fill
+    real = PolyphoneModel.predict
 
-    def spy(simplified, todo, out):
-        calls.append((simplified, tuple(todo)))
-        real(simplified, todo, out)
+    def spy(self, runs, positions, top=3):
+        calls.append((list(runs), [list(p) for p in positions]))
+        return real(self, runs, positions, top)
 
-    monkeypatch.setattr(polyphone, "_g2pm_fill", spy)
-    polyphone.read_run("中华人民共和国", "中華人民共和國", use_g2pm=True)  # no polyphone outside phrases
-    assert calls == []
-    polyphone.read_run("我看了书", "我看了書", use_g2pm=True)
-    assert calls and all(len(polyphone.allowed_readings(c)) > 1 for c in (calls[0][0][i] for i in calls[0][1]))
+    monkeypatch.setattr(PolyphoneModel, "predict", spy)
+    polyphone._ANSWERS.clear()
+    _run_plan.cache_clear()
+    syllables._simplified.cache_clear()
+    to_items("我看了書，他還在睡覺。中華人民共和國萬歲！")
+    assert len(calls) == 1  # one batch for the whole chunk
+    runs, positions = calls[0]
+    assert runs == ["我看了书", "他还在睡觉", "中华人民共和国万岁"]
+    for run, pos in zip(runs, positions, strict=True):
+        assert pos and all(len(polyphone.allowed_readings(run[i])) > 1 for i in pos)
+    to_items("我看了書，他還在睡覺。")  # already asked: nothing more
+    assert len(calls) == 1

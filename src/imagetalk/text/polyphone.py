@@ -5,9 +5,11 @@ Order of authority, strongest first:
 1. the override table (``data/overrides.tsv``), phrases built from real sentences
    where pypinyin is wrong;
 2. pypinyin's phrase dictionary, matched on the Simplified text;
-3. optionally (``g2pm=True``) g2pM, a small BiLSTM, for polyphonic characters (more
-   than one reading for the original character) that no phrase, override or context
-   rule decides; run once per Han run that has such a character (the hybrid rule);
+3. the g2pM polyphone model (``text/g2pm.py``), a small BiLSTM trained on the CPP
+   benchmark's training split, for polyphonic characters (more than one reading for
+   the original character) that no phrase, override or context rule decides (the
+   hybrid rule; ``use_g2pm=False`` turns it off). It reads each Han run as a sentence;
+   :func:`prefetch` runs it on many runs in one batch, and its answers are cached;
 4. pypinyin's single-character default.
 
 Whatever wins must be a reading the *original* character can have (乾 -> 干 must
@@ -17,17 +19,19 @@ not borrow 幹's gan4): otherwise the original character's first reading is used
 from __future__ import annotations
 
 import functools
-import logging
+import threading
+from collections import OrderedDict
+from collections.abc import Iterable
 from importlib import resources
 
 from pypinyin import Style, lazy_pinyin, pinyin
 from pypinyin.seg.simpleseg import seg as _pypinyin_seg
 
+from imagetalk.text.g2pm import polyphone_model
 from imagetalk.text.readings import is_syllable
 
-__all__ = ["allowed_readings", "read_run", "overrides", "g2pm_available"]
+__all__ = ["allowed_readings", "read_run", "overrides", "prefetch"]
 
-_log = logging.getLogger(__name__)
 _KW = {"style": Style.TONE3, "neutral_tone_with_five": True, "strict": True}
 
 
@@ -68,27 +72,51 @@ def _override_lengths() -> tuple[int, ...]:
     return tuple(sorted({len(k) for k in overrides()}, reverse=True))
 
 
-@functools.lru_cache(maxsize=1)
-def _g2pm():
-    try:
-        from g2pM import G2pM
-    except ImportError:
-        return None
-    return G2pM()
+#: Model answers per Simplified run: for each character, its best readings (``()`` for
+#: characters the model does not decide). Bounded like the run-plan cache.
+_ANSWERS: OrderedDict[str, tuple[tuple[str, ...], ...]] = OrderedDict()
+_ANSWERS_MAX = 4096
+_ANSWERS_LOCK = threading.Lock()
 
 
-def g2pm_available() -> bool:
-    """Whether the optional g2pM model is installed."""
-    return _g2pm() is not None
+def prefetch(runs: Iterable[str]) -> None:
+    """Ask the polyphone model about every run not asked yet, in one batch.
+
+    Parameters
+    ----------
+    runs : iterable of str
+        Han runs in Simplified characters. Runs without a character the model
+        decides cost nothing.
+    """
+    model = polyphone_model()
+    poly = model.polyphones
+    with _ANSWERS_LOCK:
+        todo = list(dict.fromkeys(r for r in runs if r not in _ANSWERS and not poly.isdisjoint(r)))
+    if not todo:
+        return
+    positions = [[i for i, ch in enumerate(run) if ch in poly] for run in todo]
+    answers = model.predict(todo, positions)
+    with _ANSWERS_LOCK:
+        for run, pos, best in zip(todo, positions, answers, strict=True):
+            per_char: list[tuple[str, ...]] = [()] * len(run)
+            for i, readings in zip(pos, best, strict=True):
+                per_char[i] = readings
+            _ANSWERS[run] = tuple(per_char)
+        while len(_ANSWERS) > _ANSWERS_MAX:
+            _ANSWERS.popitem(last=False)
 
 
-@functools.lru_cache(maxsize=1)
-def _g2pm_chars() -> frozenset[str]:
-    model = _g2pm()
-    return frozenset(k for k, v in model.cedict.items() if len(v) > 1) if model else frozenset()
+def _model_answers(simplified: str) -> tuple[tuple[str, ...], ...]:
+    with _ANSWERS_LOCK:
+        answers = _ANSWERS.get(simplified)
+    if answers is None:
+        prefetch([simplified])
+        with _ANSWERS_LOCK:
+            answers = _ANSWERS.get(simplified)
+    return answers or ((),) * len(simplified)
 
 
-def read_run(simplified: str, original: str, use_g2pm: bool = False) -> list[str]:
+def read_run(simplified: str, original: str, use_g2pm: bool = True) -> list[str]:
     """TONE3 dictionary reading of each character of a Han run ("" if none).
 
     Parameters
@@ -98,7 +126,8 @@ def read_run(simplified: str, original: str, use_g2pm: bool = False) -> list[str
     original : str
         The run as typed; restricts every reading to the original character's.
     use_g2pm : bool
-        Ask g2pM for polyphonic characters that no phrase, override or rule covers.
+        Ask the polyphone model about polyphonic characters that no phrase, override
+        or rule covers.
 
     Returns
     -------
@@ -135,21 +164,23 @@ def read_run(simplified: str, original: str, use_g2pm: bool = False) -> list[str
 
     ruled = _context_rules(simplified, out, in_phrase)
 
-    if use_g2pm and _g2pm() is not None:
+    if use_g2pm and not polyphone_model().polyphones.isdisjoint(simplified):
         # Hybrid: pypinyin keeps every character inside a multi-character phrase, an
-        # override or a context rule; g2pM decides only the remaining polyphones (more
-        # than one reading for the original character), one model call per run.
-        poly = _g2pm_chars()
+        # override or a context rule; the model decides only the remaining polyphones
+        # (more than one reading for the original character), with its best reading
+        # that the original character can have.
         if _PROTECT_RULES:
             for i in ruled:
                 in_phrase[i] = True
-        todo = [
-            i for i in range(n)
-            if not in_phrase[i] and simplified[i] in poly and len(allowed_readings(original[i])) > 1
-            and not (i == n - 1 and out[i].endswith("5"))  # clause-final particle: 吧 ba5, 呢 ne5
-        ]  # fmt: skip
-        if todo:
-            _g2pm_fill(simplified, todo, out)
+        answers = _model_answers(simplified)
+        for i in range(n):
+            if in_phrase[i] or not answers[i] or len(allowed_readings(original[i])) < 2:
+                continue
+            if i == n - 1 and out[i].endswith("5"):
+                continue  # clause-final particle: 吧 ba5, 呢 ne5
+            best = next((r for r in answers[i] if _ok(original[i], r)), None)
+            if best is not None:
+                out[i] = best
 
     for i, (s_ch, o_ch) in enumerate(zip(simplified, original, strict=True)):
         if out[i] and not is_syllable(out[i]):  # pypinyin echoes some rare characters back
@@ -172,7 +203,7 @@ def _word_readings(word: str) -> tuple[str, ...]:
     return tuple(readings)
 
 
-#: Whether g2pM leaves characters decided by a context rule alone (hybrid rule).
+#: Whether the model leaves characters decided by a context rule alone (hybrid rule).
 _PROTECT_RULES = True
 _SUBJECTS = set("你我他她它们就还也都总必须")
 _DEGREE = set("很太真好更最非挺不这那多")
@@ -180,18 +211,32 @@ _ADVERB_DI = ("认真", "高兴", "努力", "仔细", "热情", "积极", "不�
               "悄悄", "偷偷", "默默", "好好", "大声", "小心", "耐心", "开心", "飞快", "轻松", "逐渐", "突然")
 
 
+def _counted_twice(s: str, i: int) -> bool:
+    """Whether ``s[:i]`` ends in 一X一X (一步一步地走: an adverb, so 地 is de5)."""
+    return i >= 4 and s[i - 4] == s[i - 2] == "一" and s[i - 3] == s[i - 1]
+
+
+#: Adjectives read so after a degree word (很长, 太重, 这么重), where the character
+#: alone would get its verb or other reading.
+_ADJ_AFTER_DEGREE = {"长": "chang2", "重": "zhong4"}
+_MEASURE_BEFORE = set("这那哪一两几每各某")  # 这种 zhong3 (a kind of), not 种菜 zhong4
+_PRONOUNS = ("我们", "你们", "他们", "她们", "咱们", "我", "你", "他", "她", "您", "大家")
+
+
 def _context_rules(s: str, out: list[str], in_phrase: list[bool]) -> list[int]:
     """Grammar the phrase dictionary cannot see, for characters outside phrases.
 
-    Built from the everyday sentence set: 得 after a verb is the complement marker
-    de5 (说得很快) but dei3 "must" after a subject (你得去); 地 after an adverb is de5
-    (慢慢地说); 长 after a degree word is the adjective chang2 (很长).
+    Built from the everyday sentence sets (their development parts): 得 after a verb is
+    the complement marker de5 (说得很快) but dei3 "must" after a subject (你得去); 地
+    after an adverb is de5 (慢慢地说); an adjective after a degree word takes its
+    adjective reading (很长 chang2, 很重 zhong4); 种 after a demonstrative or a number is
+    the measure word zhong3 (这种); 教 before a person is the verb jiao1 (教我们).
     Returns the positions a rule decided.
     """
     n = len(s)
     ruled: list[int] = []
     for i, ch in enumerate(s):
-        if in_phrase[i] or i == 0 or ch not in "得地长":
+        if in_phrase[i] or i == 0 or ch not in "得地长重种教":
             continue
         prev, nxt = s[i - 1], s[i + 1] if i + 1 < n else ""
         if ch == "得":
@@ -199,31 +244,15 @@ def _context_rules(s: str, out: list[str], in_phrase: list[bool]) -> list[int]:
                 out[i] = "dei3"
             else:
                 out[i] = "de5"
-        elif ch == "地" and (prev == s[i - 2 : i - 1] or s[max(0, i - 2) : i] in _ADVERB_DI):
+        elif ch == "地" and (prev == s[i - 2 : i - 1] or s[max(0, i - 2) : i] in _ADVERB_DI or _counted_twice(s, i)):
             out[i] = "de5"
-        elif ch == "长" and prev in _DEGREE:
-            out[i] = "chang2"
+        elif ch in _ADJ_AFTER_DEGREE and (prev in _DEGREE or s[max(0, i - 2) : i] in ("这么", "那么", "多么")):
+            out[i] = _ADJ_AFTER_DEGREE[ch]
+        elif ch == "种" and prev in _MEASURE_BEFORE:
+            out[i] = "zhong3"
+        elif ch == "教" and s.startswith(_PRONOUNS, i + 1):
+            out[i] = "jiao1"
         else:
             continue
         ruled.append(i)
     return ruled
-
-
-def _g2pm_fill(simplified: str, todo: list[int], out: list[str]) -> None:
-    """Replace ``out[i]`` for ``i`` in ``todo`` by g2pM's prediction where allowed.
-
-    One model call on the whole run (the BiLSTM sees the clause; its cost grows
-    linearly with the run and is paid only for runs that have such a character).
-    """
-    model = _g2pm()
-    try:
-        preds = model(simplified, char_split=True, tone=True)
-    except Exception as err:  # a model failure must not stop speech
-        _log.warning("g2pM failed on %r: %s", simplified[:40], err)
-        return
-    if len(preds) != len(simplified):
-        return
-    for i in todo:
-        pred = preds[i].replace("u:", "v").replace("ü", "v")
-        if pred[-1:].isdigit() and _ok(simplified[i], pred):
-            out[i] = pred

@@ -6,7 +6,7 @@ word, and its number kind (``""``, ``"d"`` digit string, ``"o"`` ordinal, ``"n"`
 counted number). Rules, in this order:
 
 * 一: yi1 alone, in 一月 and dates, at the end of a word or clause, in digit strings, ordinals and
-  dates (第一, 一月, 十一, 一九九八); yi5 between a repeated verb (看一看); else yi2
+  dates (第一, 一月, 十一, 一九九八); yi5 between a repeated verb (看一看, not 一個一個); else yi2
   before tone 4 (or a neutral syllable whose citation tone is 4), yi4 before 1-3.
 * 不: bu5 between a repeated word (好不好, 是不是: A-not-A is unstressed); bu2
   before tone 4; else bu4.
@@ -55,8 +55,10 @@ def _yi(chars: list[str], cite: list[str], words: list[int], kinds: list[str], i
         return "yi1"
     if nxt is None:
         return "yi1"
-    # 看一看: same character both sides, in one breath.
-    if prev is not None and chars[prev] == chars[nxt] and chars[nxt] not in _NUM_CHARS:
+    # 看一看: same character both sides, in one breath; but not 一個一個 (一X一X: the
+    # first X is a measure word counted by its own 一, not a repeated verb).
+    if (prev is not None and chars[prev] == chars[nxt] and chars[nxt] not in _NUM_CHARS
+            and not (prev > 0 and chars[prev - 1] == "一")):
         return "yi5"
     if chars[nxt] in _NUM_CHARS and chars[nxt] not in _BIG_UNITS and chars[nxt] not in "两兩":
         return "yi1"  # counting or digit string: 一二三, 一九九八

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from imagetalk.errors import TextInputError
 from imagetalk.text.decode import decode_text
 from imagetalk.text.normalize import spell_numbers
-from imagetalk.text.polyphone import read_run
+from imagetalk.text.polyphone import prefetch, read_run
 from imagetalk.text.readings import LETTER_READINGS, syllable_parts
 from imagetalk.text.sandhi import apply_sandhi
 from imagetalk.types import Item, Pause, Syllable
@@ -160,6 +160,13 @@ def _opencc(config: str):
     return opencc.OpenCC(config)
 
 
+@functools.lru_cache(maxsize=4096)
+def _simplified(run: str) -> str:
+    """A Han run in Simplified characters (cached: runs repeat, and the polyphone
+    prefetch asks for the same runs as the run plan)."""
+    return _convert_1to1(run, "tw2s")
+
+
 def _convert_1to1(run: str, config: str) -> str:
     """``run`` converted with OpenCC ``config``, one character for one character."""
     cc = _opencc(config)
@@ -189,7 +196,7 @@ def _run_plan(original: str, use_g2pm: bool) -> tuple[str, tuple[_PlanSyl, ...],
 
     Returns the Simplified run, its syllables and the indices of characters without a reading.
     """
-    simplified = _convert_1to1(original, "tw2s")
+    simplified = _simplified(original)
     readings = read_run(simplified, original, use_g2pm)
     plan: list[list] = []
     unknown: list[int] = []
@@ -282,12 +289,27 @@ def _chunks(text: str):
     yield start, text[start:]
 
 
+def _han_runs(tokens: list[_Token]) -> Iterator[str]:
+    """The runs of Han characters in ``tokens``, as :func:`_clauses` will cut them."""
+    run: list[str] = []
+    for tok in tokens:
+        if _HAN_RE.match(tok.char):
+            run.append(tok.char)
+        elif run:
+            yield "".join(run)
+            run = []
+    if run:
+        yield "".join(run)
+
+
 def _clauses(tokens: list[_Token], state: dict, use_g2pm: bool, skipped: list[str], unknown: list[str]):
     """Pass 1 over one chunk: clauses of syllable records, separated by pauses."""
     parts: list[list[_Rec] | Pause] = [[]]
     word = state["word"]
-    i = 0
     n = len(tokens)
+    if use_g2pm:
+        prefetch(_simplified(run) for run in _han_runs(tokens))  # one model batch per chunk
+    i = 0
     while i < n:
         tok = tokens[i]
         clause = parts[-1]
@@ -331,7 +353,7 @@ def _clauses(tokens: list[_Token], state: dict, use_g2pm: bool, skipped: list[st
 
 
 def _analyze(
-    text: str | bytes, encoding: str | None = None, use_g2pm: bool = False
+    text: str | bytes, encoding: str | None = None, use_g2pm: bool = True
 ) -> tuple[list[tuple[Item, int]], list[str]]:
     """Items with the index of the original character each came from (-1: from a number
     or a pause), and the characters that were skipped."""
@@ -386,7 +408,7 @@ def _generate(
         raise TextInputError(f"nothing speakable in {shown!r}; type Chinese characters or capital letters")
 
 
-def to_items(text: str | bytes, *, encoding: str | None = None, g2pm: bool = False) -> tuple[Item, ...]:
+def to_items(text: str | bytes, *, encoding: str | None = None, g2pm: bool = True) -> tuple[Item, ...]:
     """Syllables and pauses of a Chinese text, in speaking order.
 
     Every Han character gives one :class:`Syllable` (an r-suffix 兒 joins the one
@@ -407,7 +429,8 @@ def to_items(text: str | bytes, *, encoding: str | None = None, g2pm: bool = Fal
     encoding : str, optional
         Force this encoding for bytes.
     g2pm : bool
-        Ask the g2pM model (if installed) about polyphones outside dictionary phrases.
+        Ask the g2pM polyphone model about polyphones outside dictionary phrases
+        (the default; ``False`` leaves them to pypinyin's single-character default).
 
     Returns
     -------
