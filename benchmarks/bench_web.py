@@ -1,26 +1,41 @@
-"""Benchmark the web app's latency from pressing Speak to having the sound and the motion.
+"""Benchmark the web app's latency from pressing Speak to the first sound and motion (a 10-syllable sentence).
 
 Starts ``imagetalk serve`` in this process (uvicorn on 127.0.0.1, a free port), uploads the astronaut
-photo, loads both voices, then times over HTTP with httpx:
+photo and loads both voices. Then:
 
-* ``GET /api/ping``, a trivial endpoint (the floor: HTTP and the framework);
-* ``POST /speak`` with a 10-syllable sentence, for the neural voice and for espeak. The answer holds
-  everything the page needs to start: the WAV and the vertex stream.
+* **Server**, over HTTP with httpx: ``GET /api/ping`` (the floor: HTTP and the framework); the old
+  whole-sentence ``POST /speak`` (its answer holds everything the page needs, so its time is the time to
+  the first part); and the streamed ``POST /speak/stream``, timed to its first line (the first part's WAV
+  and frames) and to its last. For the neural voice and espeak.
+* **Browser**, headless Chromium through Playwright (skipped without them): the page as a user has it,
+  Speak clicked, the sentence streamed, or made whole first (the page's ``whole`` switch: one part holding
+  the whole sentence, through the same player). Times from the click, measured in the page: the first
+  part's arrival (and, on the server's clock, when it was made); its sound scheduled; the first audio
+  sample reaching the output (the Web Audio clock, output latency included); the first frame drawn from
+  the utterance's stream; the first frame drawn with the lips moved (more than 0.5 px from where they were
+  at the click). Blink, head motion, jitter and the mesh overlay are off, so that only speech moves the
+  mouth; then, in separate runs, the mouth region of the canvas itself is read back every frame to check
+  the last figure. While the first part is on its way the page draws no new frame (the CPU goes to the
+  voice); a third path, interleaved too, keeps drawing, to show what that is worth. The first sample is the start of the 0.1 s lead silence: the voice is heard 0.1 s
+  later, by design (the mouth takes its shape before the sound, paper §4.1).
 
-It prints the median and 90th percentile, the ratio to the trivial endpoint, and the sizes and bit rates
-of the stream and the audio. The browser adds base64 decoding, inflating the stream and starting the
-audio element: a few milliseconds (the page shows the total after each Speak).
+Each figure is the median (and 90th percentile) of the runs; the whole-sentence path runs in the same
+session, interleaved with the streamed one, and the table shows the ratio.
 
-Run: ``python benchmarks/bench_web.py [--runs 15]``
+Run: ``python benchmarks/bench_web.py [--runs 15] [--browser-runs 10] [--no-browser]``
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import shutil
 import socket
 import statistics
+import tempfile
 import threading
 import time
+from pathlib import Path
 
 import cv2
 import httpx
@@ -29,6 +44,38 @@ import uvicorn
 from imagetalk.web.app import create_app, warm_up
 
 SENTENCE = "我們明天一起去公園玩"  # 10 syllables
+CHROMIUM = "/usr/bin/chromium"
+ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-component-update", "--disable-sync",
+        "--no-first-run", "--autoplay-policy=no-user-gesture-required", "--enable-unsafe-swiftshader",
+        "--use-angle=swiftshader"]
+
+# Injected into the page for a cross-check: each frame (after the page has drawn it), the mouth region of the
+# WebGL canvas against the same region in the first frame after the click.
+WATCH = """() => {
+    const w = window.watch = { started: -1, ref: null, changed: null };
+    const copy = document.createElement("canvas"), ctx = copy.getContext("2d", { willReadFrequently: true });
+    function region() {
+        const s = window.imagetalk, g = s.info.groups, v = s.neutral;
+        const ids = g.outer_lip_upper.concat(g.outer_lip_lower);
+        const xs = ids.map((i) => v[2 * i] * s.scale), ys = ids.map((i) => v[2 * i + 1] * s.scale);
+        const x = Math.floor(Math.min(...xs)) - 2, y = Math.floor(Math.min(...ys)) - 2;
+        copy.width = Math.ceil(Math.max(...xs)) + 2 - x; copy.height = Math.ceil(Math.max(...ys)) + 6 - y;
+        ctx.drawImage(document.getElementById("gl"), -x, -y);
+        return ctx.getImageData(0, 0, copy.width, copy.height).data;
+    }
+    function tick(now) {
+        requestAnimationFrame(tick);
+        const u = window.imagetalk.utt;
+        if (!u) return;
+        if (u.started !== w.started) { w.started = u.started; w.ref = region(); w.changed = null; return; }
+        if (w.changed !== null) return;
+        const px = region();
+        let moved = 0;
+        for (let i = 0; i < px.length; i++) if (Math.abs(px[i] - w.ref[i]) > 12) moved++;
+        if (moved >= 12) w.changed = Math.round(now - u.started);
+    }
+    requestAnimationFrame(tick);
+}"""
 
 
 def _percentile(values: list[float], fraction: float) -> float:
@@ -36,9 +83,155 @@ def _percentile(values: list[float], fraction: float) -> float:
     return ordered[min(len(ordered) - 1, round(fraction * (len(ordered) - 1)))]
 
 
+def _row(name: str, values: list[float], extra: str = "") -> str:
+    return f"| {name} | {statistics.median(values):.0f} ms | {_percentile(values, 0.9):.0f} ms |{extra}"
+
+
+def _server(client: httpx.Client, sid: str, runs: int) -> None:
+    def ping() -> tuple[float, float, float]:
+        start = time.perf_counter()
+        client.get("/api/ping").raise_for_status()
+        elapsed = (time.perf_counter() - start) * 1000
+        return elapsed, elapsed, 0.0
+
+    bodies: dict[str, dict] = {}
+
+    def whole(voice: str):
+        def run() -> tuple[float, float, float]:
+            start = time.perf_counter()
+            response = client.post(f"/api/s/{sid}/speak", json={"text": SENTENCE, "voice": voice})
+            response.raise_for_status()
+            elapsed = (time.perf_counter() - start) * 1000
+            bodies[voice] = response.json()
+            return elapsed, elapsed, bodies[voice]["server_ms"]["voice"]
+        return run
+
+    def streamed(voice: str):
+        def run() -> tuple[float, float, float]:
+            start = time.perf_counter()
+            first = None
+            voice_ms = 0.0
+            with client.stream("POST", f"/api/s/{sid}/speak/stream", json={"text": SENTENCE, "voice": voice}) as r:
+                r.raise_for_status()
+                for line in r.iter_lines():
+                    if line.strip():
+                        message = json.loads(line)
+                        if first is None:
+                            first, voice_ms = (time.perf_counter() - start) * 1000, message["voice_ms"]
+            return first, (time.perf_counter() - start) * 1000, voice_ms
+        return run
+
+    calls = [("GET /api/ping (trivial)", ping)]
+    for voice in ("neural", "espeak"):
+        calls += [(f"POST /speak (whole sentence), {voice}", whole(voice)),
+                  (f"POST /speak/stream, {voice}", streamed(voice))]
+    results: dict[str, list[tuple[float, float, float]]] = {name: [] for name, _ in calls}
+    for _name, call in calls:
+        call()  # warm
+    for _ in range(runs):  # interleaved, so that a change of load touches every request alike
+        for name, call in calls:
+            results[name].append(call())
+    floor = statistics.median(r[0] for r in results[calls[0][0]])
+    print(f"Server, {runs} runs each, sentence {SENTENCE!r} (10 syllables), astronaut 512x512, 30 fps")
+    print()
+    print("| request | first part: median | p90 | of which the voice | whole answer: median | ratio to trivial |")
+    print("|---|---|---|---|---|---|")
+    for name, values in results.items():
+        first = [v[0] for v in values]
+        print(f"| {name} | {statistics.median(first):.1f} ms | {_percentile(first, 0.9):.1f} ms | "
+              f"{statistics.median(v[2] for v in values):.0f} ms | {statistics.median(v[1] for v in values):.1f} ms | "
+              f"{statistics.median(first) / floor:.0f}x |")
+    for voice in ("neural", "espeak"):
+        old = statistics.median(v[0] for v in results[f"POST /speak (whole sentence), {voice}"])
+        new = statistics.median(v[0] for v in results[f"POST /speak/stream, {voice}"])
+        body = bodies[voice]
+        kbit = body["stream_bytes"] * 8 / body["duration"] / 1000
+        print(f"\n{voice}: the first part is ready after {new:.0f} ms, the whole sentence after {old:.0f} ms "
+              f"(whole / streamed = {old / new:.2f}); {body['duration']:.2f} s of speech, vertex stream "
+              f"{body['stream_bytes']} B ({kbit:.1f} kbit/s), WAV {len(body['audio']) * 3 // 4 // 1024} kB")
+    print()
+
+
+def _speak(page, whole: bool, draw: bool = False, watch: bool = False) -> dict:
+    page.evaluate(f"() => {{ window.imagetalk.whole = {str(whole).lower()}; "
+                  f"window.imagetalk.drawWhileWaiting = {str(draw).lower()}; }}")
+    page.click("#speak")
+    page.wait_for_function("() => { const u = window.imagetalk.utt; return u.done && u.playing && !u.active && "
+                           f"u.marks.mouth !== undefined{' && window.watch.changed !== null' if watch else ''}; }}",
+                           timeout=30000)
+    marks = page.evaluate("() => ({ ...window.imagetalk.utt.marks, canvas: window.watch ? window.watch.changed : null })")
+    time.sleep(0.3)
+    return marks
+
+
+def _browser(url: str, png: bytes, runs: int) -> None:
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        print("Browser: skipped (pip install playwright)")
+        return
+    if not Path(CHROMIUM).exists() and not shutil.which("chromium"):
+        print("Browser: skipped (no Chromium)")
+        return
+    keys = ("server", "firstPart", "scheduled", "audio", "motion", "mouth")
+    modes = {"streamed": (False, False), "whole sentence": (True, False), "drawing": (False, True)}
+    results: dict[str, dict[str, list[float]]] = {mode: {key: [] for key in keys} for mode in modes}
+    check: list[tuple[float, float]] = []
+    with tempfile.TemporaryDirectory() as folder, sync_playwright() as playwright:
+        face = Path(folder) / "astronaut.png"
+        face.write_bytes(png)
+        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        page = browser.new_page(viewport={"width": 1280, "height": 900})
+        page.goto(url + "/")
+        page.wait_for_function("() => window.imagetalk.ready === true", timeout=60000)
+        page.set_input_files("#file", str(face))
+        page.wait_for_function("() => window.imagetalk.idle !== null && window.imagetalk.frames > 3", timeout=60000)
+        page.select_option("#voice", "neural")
+        page.uncheck("#blink")
+        page.uncheck("#show-mask")  # the mesh overlay costs software rendering a lot of each frame
+        for name in ("jitter", "head"):
+            page.eval_on_selector(f"#{name}", "(e) => { e.value = '0'; e.dispatchEvent(new Event('change')); }")
+        time.sleep(1.0)  # the new, still, idle stream
+        page.fill("#text", SENTENCE)
+        for index in range(runs + 1):
+            for mode, (whole, draw) in modes.items():
+                marks = _speak(page, whole, draw)
+                if index:  # the first round warms up
+                    for key in keys:
+                        results[mode][key].append(marks[key])
+        # The canvas itself, in separate runs: reading it back each frame slows the page down.
+        page.evaluate(WATCH)
+        for _ in range(max(3, runs // 2)):
+            marks = _speak(page, False, watch=True)
+            check.append((marks["canvas"], marks["mouth"]))
+        browser.close()
+    names = {"server": "request to the first part made (server clock)",
+             "firstPart": "click to the first part in the page",
+             "scheduled": "click to the first part's sound scheduled",
+             "audio": "click to the first audio sample played (output latency included)",
+             "motion": "click to the first frame of the utterance drawn",
+             "mouth": "click to the lips drawn moving"}
+    print(f"Browser (headless Chromium, software WebGL), neural voice, {runs} runs each, interleaved")
+    print()
+    print("| from Speak | streamed: median | p90 | whole sentence: median | p90 | whole / streamed | "
+          "streamed, drawing while waiting: median |")
+    print("|---|---|---|---|---|---|---|")
+    for key in keys:
+        new, old, drawing = (results[mode][key] for mode in modes)
+        print(f"| {names[key]} | {statistics.median(new):.0f} ms | {_percentile(new, 0.9):.0f} ms | "
+              f"{statistics.median(old):.0f} ms | {_percentile(old, 0.9):.0f} ms | "
+              f"{statistics.median(old) / statistics.median(new):.2f} | {statistics.median(drawing):.0f} ms |")
+    canvas = [c for c, _ in check]
+    print(f"\nCanvas check, streamed, {len(check)} runs reading the mouth region back every frame: pixels changed "
+          f"after {statistics.median(canvas):.0f} ms (median; the page's own mark in the same runs: "
+          f"{statistics.median(m for _, m in check):.0f} ms)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=15)
+    parser.add_argument("--runs", type=int, default=15, help="server runs per request")
+    parser.add_argument("--browser-runs", type=int, default=10, help="browser runs per path")
+    parser.add_argument("--no-browser", action="store_true")
     args = parser.parse_args()
     from skimage import data
 
@@ -55,48 +248,11 @@ def main() -> None:
     base = f"http://127.0.0.1:{port}"
     with httpx.Client(base_url=base, timeout=60) as client:
         sid = client.post("/api/face", files={"file": ("astronaut.png", png.tobytes())}).json()["session"]
-
-        def ping() -> dict:
-            client.get("/api/ping").raise_for_status()
-            return {}
-
-        def speak(voice: str):
-            def run() -> dict:
-                response = client.post(f"/api/s/{sid}/speak", json={"text": SENTENCE, "voice": voice})
-                response.raise_for_status()
-                return response.json()
-            return run
-
-        rows = []
-        for name, call in (("GET /api/ping (trivial)", ping), ("POST /speak, neural voice", speak("neural")),
-                           ("POST /speak, espeak", speak("espeak"))):
-            call()  # warm
-            times, voice, body = [], [], {}
-            for _ in range(args.runs):
-                start = time.perf_counter()
-                body = call()
-                times.append((time.perf_counter() - start) * 1000)
-                voice.append(body.get("server_ms", {}).get("voice", 0.0))
-            rows.append((name, statistics.median(times), _percentile(times, 0.9), statistics.median(voice), body))
+        _server(client, sid, args.runs)
+    if not args.no_browser:
+        _browser(base, png.tobytes(), args.browser_runs)
     server.should_exit = True
     thread.join(5)
-
-    floor = rows[0][1]
-    print(f"Latency, {args.runs} runs each, sentence {SENTENCE!r} (10 syllables), astronaut 512x512, 30 fps")
-    print()
-    print("| request | median | p90 | of which the voice | ratio to trivial | speech | stream | stream bit rate | WAV |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for name, median, p90, voice, body in rows:
-        if body:
-            seconds = body["duration"]
-            stream = f"{body['stream_bytes']} B"
-            rate = f"{body['stream_bytes'] * 8 / seconds / 1000:.1f} kbit/s"
-            wav = f"{len(body['audio']) * 3 // 4 // 1024} kB"
-            speech = f"{seconds:.2f} s"
-        else:
-            stream = rate = wav = speech = "-"
-        print(f"| {name} | {median:.1f} ms | {p90:.1f} ms | {voice:.0f} ms | {median / floor:.0f}x | {speech} | "
-              f"{stream} | {rate} | {wav} |")
 
 
 if __name__ == "__main__":

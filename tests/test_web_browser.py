@@ -121,11 +121,10 @@ def test_the_face_talks_with_sound_and_its_mouth_moves(page):
     page.fill("#text", "八百標兵奔北坡，炮兵並排北邊跑。")
     page.press("#text", "Enter")  # Enter speaks
     page.wait_for_function("() => window.imagetalk.speaking", timeout=30000)
-    duration = page.evaluate("() => window.imagetalk.speech.duration")
     samples, times = [], []
     for _ in range(10):
         samples.append(_mouth_pixels(page))
-        times.append(page.evaluate("() => document.getElementById('audio').currentTime"))
+        times.append(page.evaluate("() => window.imagetalk.utt.time"))  # the utterance's time, from the sound
         time.sleep(0.12)
     page.screenshot(path=str(_shot("web_talking.png")))
     changes = [np.abs(a - b).mean() for a, b in zip(samples, samples[1:], strict=False)]
@@ -133,10 +132,88 @@ def test_the_face_talks_with_sound_and_its_mouth_moves(page):
     assert sum(change > 1.0 for change in changes) >= 3
     assert times == sorted(times) and times[-1] - times[0] > 0.6, times
     page.wait_for_function("() => !window.imagetalk.speaking", timeout=30000)
-    played = page.evaluate("() => document.getElementById('audio').currentTime")
-    assert played == pytest.approx(duration, abs=0.15)
+    time.sleep(0.1)  # the last part's "ended" event
+    utt = page.evaluate("""() => { const u = window.imagetalk.utt;
+        return {duration: u.duration, time: u.time, segments: u.segments, parts: u.parts, late: u.late}; }""")
+    segments = utt["segments"]
+    assert len(segments) >= 3, "two clauses, then the silent tail: several parts"
+    assert sum(seg["duration"] for seg in segments) == pytest.approx(utt["duration"], abs=1e-6)
+    for before, after in zip(segments, segments[1:], strict=False):
+        assert after["when"] == pytest.approx(before["when"] + before["duration"], abs=1e-6), "back to back"
+        assert after["offset"] == pytest.approx(before["offset"] + before["duration"], abs=1e-6)
+    assert all(seg["ahead"] > 0 for seg in segments) and utt["late"] == 0, "every part was started ahead of time"
+    # Played for the whole sum of the parts: from the first part's start to the end of the last.
+    played = segments[-1]["ended"] - segments[0]["when"]
+    assert played == pytest.approx(utt["duration"], abs=0.15)
+    assert utt["time"] == pytest.approx(utt["duration"], abs=1e-6), "the pose followed the sound to its end"
+    frames = page.evaluate("() => window.imagetalk.utt.stream.frames")
+    assert frames == math.ceil(utt["duration"] * 30 - 1e-9), "the vertex stream covers the whole sound"
     status = page.text_content("#status")
-    assert "first sound and motion after" in status
+    assert "first sound and motion after" in status and f"in {len(segments)} parts" in status
+
+
+@pytest.fixture()
+def neural():
+    try:
+        pipeline.speak("你好", "neural")
+    except Exception as error:  # noqa: BLE001 - no models here (no network)
+        pytest.skip(f"the neural voice is not available: {error}")
+    warm_up(("neural",))  # before the page opens, so that it opens its sound output at the voice's rate
+
+
+def _record_sound(page) -> None:
+    """Record what the page plays (everything goes through one gain node) with a script processor."""
+    page.evaluate("""() => {
+        const s = window.imagetalk.sound, rec = window.recorded = [];
+        const tap = s.ctx.createScriptProcessor(2048, 1, 1);
+        tap.onaudioprocess = (e) => rec.push(Array.from(e.inputBuffer.getChannelData(0)));
+        s.out.connect(tap); tap.connect(s.ctx.destination); window.tap = tap;
+    }""")
+
+
+def _speak_and_wait(page, text: str) -> dict:
+    page.fill("#text", text)
+    page.click("#speak")
+    # Finished: all parts in, played, and back to idle.
+    page.wait_for_function("() => { const u = window.imagetalk.utt; return u && u.done && u.playing && !u.active; }",
+                           timeout=30000)
+    time.sleep(0.5)  # the last part's "ended", and the recording's last block
+    return page.evaluate("""() => { const u = window.imagetalk.utt;
+        return {key: u.key, marks: u.marks, segments: u.segments, late: u.late, duration: u.duration,
+                rate: window.imagetalk.sound.ctx.sampleRate}; }""")
+
+
+def test_parts_play_back_to_back_sample_for_sample(page, server):
+    _url, app = server
+    page.select_option("#voice", "espeak")
+    time.sleep(0.3)
+    _record_sound(page)
+    result = _speak_and_wait(page, "你好，我是孫中山。歡迎來到台灣。")
+    heard = np.concatenate([np.asarray(block, np.float32) for block in page.evaluate("() => window.recorded")])
+    segments = result["segments"]
+    assert len(segments) >= 4 and result["late"] == 0, "three clauses and the tail, each started ahead of time"
+    assert result["rate"] == 22050, "the sound output runs at the voice's rate"
+    speech = app.state.sessions.get(page.evaluate("() => window.imagetalk.sid")).utterances[result["key"]].speech
+    assert sum(seg["samples"] for seg in segments) == len(speech.audio)
+    expected = (np.round(np.clip(speech.audio, -1, 1) * 32767) / 32767).astype(np.float32)
+    first = int(np.argmax(np.abs(expected) > 0.01))
+    at = int(np.argmax(np.abs(heard) > 0.01)) - first
+    assert at >= 0 and at + len(expected) <= len(heard), "the whole utterance was recorded"
+    played = heard[at:at + len(expected)]
+    # Sample for sample the utterance: no gap, overlap, click or resampling at the parts' seams.
+    assert np.abs(played - expected).max() < 1e-6
+    assert not heard[:at].any() and not heard[at + len(expected):].any()
+
+
+def test_with_the_neural_voice_the_sound_starts_before_the_whole_sentence_exists(neural, page):
+    page.select_option("#voice", "neural")
+    result = _speak_and_wait(page, "你好，我是孫中山。歡迎來到台灣。")
+    assert result["rate"] == 24000
+    assert len(result["segments"]) >= 4, "three clause parts (the first clause in two) and the tail"
+    marks = result["marks"]
+    assert marks["firstPart"] <= marks["audio"] < marks["lastPart"], marks
+    assert marks["audio"] <= marks["motion"] + 20, "motion starts with the sound (to within a frame)"
+    assert "first sound and motion after" in page.text_content("#status")
 
 
 def test_bad_input_shows_a_readable_message(page, tmp_path):

@@ -1,9 +1,11 @@
 """The web app: ``imagetalk serve`` (see docs/web.md).
 
 The server owns the pipeline; the browser owns the drawing. Per face the
-server sends the image and the fitted mask once; per utterance it sends the
-audio (WAV) and the vertex stream (:mod:`imagetalk.web.codec`), and the page
-warps the image with WebGL in time with ``audio.currentTime``.
+server sends the image and the fitted mask once; per utterance it streams the
+audio (WAV) and the vertex stream (:mod:`imagetalk.web.codec`) part by part as
+the voice makes them (:mod:`imagetalk.web.streaming`), and the page plays the
+parts back to back with Web Audio and warps the image with WebGL in time with
+the sound's clock.
 
 Everything here sits on :mod:`imagetalk.pipeline` (plus the mask editing
 functions of :mod:`imagetalk.face.edit`); nothing of the pipeline is redone.
@@ -22,6 +24,7 @@ import secrets
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -29,7 +32,7 @@ import cv2
 import numpy as np
 from fastapi import FastAPI, File, Request, UploadFile
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -37,9 +40,10 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from imagetalk import pipeline
 from imagetalk.errors import ImageTalkError, MaskFileError, SettingsError
 from imagetalk.face.edit import drag_fitted, fitted_box, move_box
-from imagetalk.types import EmotionSegment, ExpressionPool, MouthKey, Timeline
+from imagetalk.types import EmotionSegment, ExpressionPool, MouthKey, Speech, Timeline
 from imagetalk.web.codec import encode_stream, sniff_image, wav_bytes
 from imagetalk.web.sessions import Session, SessionStore, Utterance
+from imagetalk.web.streaming import StreamedUtterance
 
 __all__ = ["create_app", "serve", "MAX_UPLOAD_BYTES", "MAX_IMAGE_SIDE", "MAX_TEXT_CHARS"]
 
@@ -51,6 +55,8 @@ IDLE_S = 10.0
 #: Silence before the first sound: time for the mouth to take its shape (paper §4.1, rule 1), kept short
 #: because it adds to the wait for the first sound (the live player uses the same).
 LEAD_S = 0.1
+#: Silence after the last sound, time for the mouth to close (``pad_speech``'s default).
+TAIL_S = 0.35
 FPS = 30
 STATIC = Path(__file__).resolve().parent / "static"
 
@@ -61,8 +67,10 @@ SECURITY_HEADERS = {"Content-Security-Policy": CSP, "X-Content-Type-Options": "n
                     "Referrer-Policy": "no-referrer", "X-Frame-Options": "DENY",
                     "Cross-Origin-Opener-Policy": "same-origin"}
 
-# The voices are not known to be thread-safe (LiteRT interpreters are not): one utterance at a time.
+# The voices are not known to be thread-safe (LiteRT interpreters are not): one piece of speech at a time.
 _SPEECH_LOCK = threading.Lock()
+#: Each voice's sample rate once it has spoken, so the page can open its audio output at that rate.
+_SAMPLE_RATES: dict[str, int] = {}
 
 
 class WebError(Exception):
@@ -90,6 +98,11 @@ class Life(BaseModel):
 
 class SpeakRequest(Life):
     text: str = Field(..., max_length=MAX_TEXT_CHARS)
+
+
+class StreamRequest(SpeakRequest):
+    #: One part holding the whole sentence (the path before streaming; for comparisons).
+    whole: bool = False
 
 
 class VideoRequest(BaseModel):
@@ -175,6 +188,18 @@ def _json(payload: dict[str, Any]) -> Response:
 
 def _b64(data: bytes) -> str:
     return base64.b64encode(data).decode("ascii")
+
+
+def _ndjson(message: dict[str, Any], utt: str) -> bytes:
+    """One line of the streamed answer: the message with its bytes in base64, and the utterance's key."""
+    line = {key: _b64(value) if isinstance(value, bytes) else value for key, value in message.items()}
+    line["utt"] = utt
+    return json.dumps(line, separators=(",", ":")).encode() + b"\n"
+
+
+def _whole(text: str, settings: pipeline.Settings) -> Iterator[Speech]:
+    """The whole sentence as a single part (the voice locks itself out through the caller)."""
+    yield pipeline.speak(text, settings.voice, settings.rate)
 
 
 def _folded(vertices: np.ndarray, triangles: np.ndarray, area: float) -> np.ndarray:
@@ -382,9 +407,9 @@ def create_app(max_sessions: int = 8, idle_s: float = 30 * 60) -> FastAPI:
     @app.get("/api/info")
     def info():
         generic = _generic()
-        return {"voices": ["neural", "espeak"], "emotions": list(pipeline.EMOTIONS),
-                "coarticulation": ["continuous", "neutral"], "fps": FPS, "max_text": MAX_TEXT_CHARS,
-                "max_upload": MAX_UPLOAD_BYTES, "triangles": generic.triangles.tolist(),
+        return {"voices": ["neural", "espeak"], "sample_rates": dict(_SAMPLE_RATES),
+                "emotions": list(pipeline.EMOTIONS), "coarticulation": ["continuous", "neutral"], "fps": FPS,
+                "max_text": MAX_TEXT_CHARS, "max_upload": MAX_UPLOAD_BYTES, "triangles": generic.triangles.tolist(),
                 "groups": {name: list(ids) for name, ids in generic.groups.items()},
                 "movable": (generic.roles == "face").tolist()}
 
@@ -409,8 +434,9 @@ def create_app(max_sessions: int = 8, idle_s: float = 30 * 60) -> FastAPI:
         settings = _settings(request)
         with _SPEECH_LOCK:
             raw = pipeline.speak(request.text, settings.voice, settings.rate)
+        _SAMPLE_RATES[request.voice] = raw.sample_rate
         voiced = time.perf_counter()
-        speech = pipeline.pad_speech(raw, LEAD_S)
+        speech = pipeline.pad_speech(raw, LEAD_S, TAIL_S)
         timeline = pipeline.animate(speech, settings, secrets.randbelow(2**31))
         with session.lock:
             stream = _stream(session, _poser(session, request), speech, timeline)
@@ -423,6 +449,45 @@ def create_app(max_sessions: int = 8, idle_s: float = 30 * 60) -> FastAPI:
                               for s in timeline.syllables],
                 "server_ms": {"voice": round((voiced - started) * 1000, 1),
                               "total": round((time.perf_counter() - started) * 1000, 1)}})
+
+    @app.post("/api/s/{session_id}/speak/stream")
+    def speak_stream(session_id: str, request: StreamRequest):
+        started = time.perf_counter()
+        session = session_of(session_id)
+        if not request.text.strip():
+            raise WebError(400, "type some Chinese text first")
+        settings = _settings(request)
+        with session.lock:
+            poser = _poser(session, request)
+        with _SPEECH_LOCK:  # the text is read, and the voice loaded if need be, before anything is sent
+            parts = (_whole(request.text, settings) if request.whole
+                     else pipeline.speak_stream(request.text, settings.voice, settings.rate))
+
+        def touch() -> None:  # a long utterance keeps its session alive while it is being made
+            session.last_used = time.monotonic()
+
+        utterance = StreamedUtterance(parts, poser, settings, secrets.randbelow(2**31), LEAD_S, TAIL_S,
+                                      _SPEECH_LOCK, started, on_part=touch)
+        first = utterance.first()  # errors before the first part are ordinary JSON errors with a 4xx status
+        _SAMPLE_RATES[request.voice] = first["sample_rate"]
+        key = secrets.token_urlsafe(8)
+
+        def lines() -> Iterator[bytes]:
+            yield _ndjson(first, key)
+            try:
+                for message in utterance.rest():
+                    yield _ndjson(message, key)
+            except ImageTalkError as error:
+                yield _ndjson({"type": "error", "error": " ".join(str(error).split())}, key)
+                return
+            except Exception as error:  # noqa: BLE001 - the status has gone out: the page is told in the stream
+                yield _ndjson({"type": "error", "error": f"internal error ({type(error).__name__}); please report it"},
+                              key)
+                return
+            with session.lock:
+                session.remember(key, Utterance(utterance.speech, utterance.timeline, settings))
+
+        return StreamingResponse(lines(), media_type="application/x-ndjson")
 
     @app.post("/api/s/{session_id}/idle")
     def idle(session_id: str, request: Life):
@@ -584,7 +649,7 @@ def warm_up(voices: tuple[str, ...] = ("espeak", "neural")) -> None:
     for voice in voices:
         try:
             with _SPEECH_LOCK:
-                pipeline.speak("你好", voice)
+                _SAMPLE_RATES[voice] = pipeline.speak("你好", voice).sample_rate
         except ImageTalkError:
             pass
 

@@ -1,5 +1,5 @@
 // Image Talk in the browser: draws the Talk Mask warp with WebGL (or a 2D canvas fallback),
-// driven by the vertex stream the server sends, in time with audio.currentTime.
+// driven by the vertex stream the server sends, in time with the sound's own clock (Web Audio).
 "use strict";
 
 (() => {
@@ -11,8 +11,9 @@
   const state = {
     info: null, sid: null, width: 0, height: 0, scale: 1,
     neutral: null, preview: null, box: null, angle: 0, undo: 0,
-    idle: null, idleStart: 0, speech: null, speaking: false, lastUtt: null,
-    from: null, fromTime: 0, shown: null, latencyMs: null, frames: 0,
+    idle: null, idleStart: 0, speech: null, speaking: false, lastUtt: null, utt: null, timing: null,
+    whole: false, drawWhileWaiting: false, // switches for comparisons (benchmarks/bench_web.py)
+    from: null, fromTime: 0, shown: null, frames: 0,
     expr: null, exprName: "", dragging: null, renderer: null, image: null,
   };
   window.imagetalk = state; // for tests and the curious
@@ -39,8 +40,8 @@
     }
     return response;
   }
-  const postJSON = (path, body) => api(path, {
-    method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
+  const postJSON = (path, body, signal) => api(path, {
+    method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body), signal });
 
   function download(blob, name) {
     const url = URL.createObjectURL(blob);
@@ -103,8 +104,8 @@
 
   function currentOffsets(now) {
     let offsets = null;
-    const audio = $("audio");
-    if (state.speaking && state.speech) offsets = sample(state.speech, audio.currentTime, buffer(scratchA, state.speech.n));
+    const u = state.utt;
+    if (state.speaking && u && u.stream.frames) offsets = sample(u.stream, u.time, buffer(scratchA, u.stream.n));
     else if (state.idle) offsets = idleOffsets(now);
     if (!offsets) return null;
     if (state.from) {
@@ -261,7 +262,13 @@
 
   function frame(now) {
     requestAnimationFrame(frame);
+    followSound(now);
     if (!state.renderer || !state.neutral) return;
+    // While the first part of an utterance is on its way no new frame is drawn: the idle motion is slow, so a
+    // tenth of a second or two of stillness does not show, and drawing (in software, without a GPU) takes much
+    // of a core that, with the server on the same machine, the voice needs (benchmarks/bench_web.py).
+    const waiting = state.utt && state.utt.active && !state.utt.segments.length;
+    if (waiting && !state.drawWhileWaiting && state.frames > 0) return;
     const base = state.preview || state.neutral;
     const n = base.length, pos = buffer(posHolder, n), uv = buffer(uvHolder, n);
     for (let i = 0; i < n; i += 2) { uv[i] = (base[i] + 0.5) / state.width; uv[i + 1] = (base[i + 1] + 0.5) / state.height; }
@@ -277,6 +284,18 @@
     state.renderer.draw(pos, uv, fan, alpha);
     state.frames++;
     drawOverlay(pos, base);
+    noteMouth(now, pos);
+  }
+
+  // For the latency figures: when the drawn lips first move away from where they were at Speak.
+  function noteMouth(now, pos) {
+    const u = state.utt;
+    if (!u || u.marks.mouth !== undefined) return;
+    const lips = mouthInfo.inner.concat(mouthInfo.outer);
+    if (!u.lipsAtStart) { u.lipsAtStart = lips.map((i) => [pos[2 * i], pos[2 * i + 1]]); return; }
+    if (!u.playing) return;
+    const moved = lips.some((i, k) => Math.hypot(pos[2 * i] - u.lipsAtStart[k][0], pos[2 * i + 1] - u.lipsAtStart[k][1]) > 0.5);
+    if (moved) u.marks.mouth = Math.round(now - u.started);
   }
   const posHolder = { v: null }, uvHolder = { v: null };
 
@@ -332,49 +351,224 @@
   let idleTimer = 0;
   const reloadIdle = () => { clearTimeout(idleTimer); idleTimer = setTimeout(() => loadIdle().catch(() => {}), 150); };
 
+  // ------------------------------------------------------------------ sound: the parts back to back (Web Audio)
+
+  // The server streams an utterance part by part (see docs/web.md): each part's WAV becomes an AudioBuffer
+  // started on the one AudioContext timeline exactly where the previous part ends, so the parts play as one
+  // sound. The pose is taken from that clock: the time heard now, mapped back to the utterance's time.
+  const START_AHEAD_S = 0.012; // a part is started this far ahead, so its start time is exact
+  const sound = { ctx: null, out: null };
+
+  // One context at the voice's sample rate: the buffers play unresampled and every part starts on a whole
+  // sample. (The page's first context takes about 0.1 s to open, so it is opened before Speak is pressed.)
+  function audioContext(rate) {
+    const busy = state.utt && state.utt.active;
+    if (sound.ctx && rate && sound.ctx.sampleRate !== rate && !busy) { sound.ctx.close().catch(() => {}); sound.ctx = null; }
+    if (!sound.ctx) {
+      const Context = window.AudioContext || window.webkitAudioContext;
+      try { sound.ctx = new Context(rate ? { sampleRate: rate, latencyHint: "interactive" } : { latencyHint: "interactive" }); }
+      catch (_) { sound.ctx = new Context({ latencyHint: "interactive" }); } // a rate this browser refuses
+      sound.out = sound.ctx.createGain();
+      sound.out.connect(sound.ctx.destination);
+      state.sound = sound;
+    }
+    if (sound.ctx.state === "suspended") sound.ctx.resume().catch(() => {});
+    return sound.ctx;
+  }
+  const voiceRate = () => (state.info.sample_rates || {})[$("voice").value];
+
+  // The context time being heard at performance time `now` (the output's latency taken off).
+  function heardTime(ctx, now) {
+    const stamp = ctx.getOutputTimestamp ? ctx.getOutputTimestamp() : null;
+    if (stamp && stamp.performanceTime > 0) {
+      return stamp.contextTime + Math.max(-0.1, Math.min(0.1, (now - stamp.performanceTime) / 1000));
+    }
+    return ctx.currentTime - (ctx.outputLatency || ctx.baseLatency || 0);
+  }
+
+  // 16-bit mono PCM WAV (as imagetalk/web/codec.py writes it) to samples.
+  function wavSamples(bytes) {
+    const view = new DataView(bytes.buffer, bytes.byteOffset, bytes.byteLength);
+    const tag = (at) => String.fromCharCode(...bytes.subarray(at, at + 4));
+    if (tag(0) !== "RIFF" || tag(8) !== "WAVE") throw new Error("the sound is not a WAV file");
+    let at = 12, rate = 0, bits = 0, channels = 0;
+    while (at + 8 <= bytes.length) {
+      const size = view.getUint32(at + 4, true);
+      if (tag(at) === "fmt ") {
+        channels = view.getUint16(at + 10, true); rate = view.getUint32(at + 12, true); bits = view.getUint16(at + 22, true);
+      } else if (tag(at) === "data") {
+        if (bits !== 16 || channels !== 1) throw new Error("the sound is not 16-bit mono");
+        const n = Math.floor(Math.min(size, bytes.length - at - 8) / 2), samples = new Float32Array(n);
+        for (let i = 0; i < n; i++) samples[i] = view.getInt16(at + 8 + 2 * i, true) / 32767;
+        return { rate, samples };
+      }
+      at += 8 + size + (size & 1);
+    }
+    throw new Error("the WAV file holds no sound");
+  }
+
+  function newUtterance(started, ctx) {
+    return {
+      started, ctx, active: true, playing: false, done: false, duration: null, time: 0, key: null,
+      stream: { fps: 30, frames: 0, n: 0, data: new Float32Array(0), duration: 0 },
+      segments: [], sources: [], parts: [], late: 0, marks: {}, controller: new AbortController(),
+    };
+  }
+
+  function stopUtterance(u, now) {
+    if (!u) return;
+    if (u.active && state.speaking) { startFade(now); state.speaking = false; }
+    u.active = false;
+    u.controller.abort();
+    for (const source of u.sources) { try { source.stop(); } catch (_) { /* not started */ } }
+  }
+
+  // A part's frames overwrite the stream from its first frame on (the server re-sends the few frames the
+  // new speech changed, long before they are shown).
+  function placeFrames(u, chunk, from) {
+    const s = u.stream, n = chunk.n, need = (from + chunk.frames) * n;
+    if (s.data.length < need) {
+      const grown = new Float32Array(Math.max(need, 2 * s.data.length));
+      grown.set(s.data.subarray(0, Math.min(s.frames * s.n, grown.length)));
+      s.data = grown;
+    }
+    s.data.set(chunk.data, from * n);
+    s.n = n; s.fps = chunk.fps; s.frames = from + chunk.frames;
+  }
+
+  function schedulePart(u, message, pcm) {
+    const ctx = u.ctx, rate = pcm.rate;
+    const buffer = ctx.createBuffer(1, Math.max(1, pcm.samples.length), rate);
+    buffer.copyToChannel(pcm.samples, 0);
+    const previous = u.segments[u.segments.length - 1];
+    // A contiguous run: each part starts where the run's first part started plus the samples before it, on a
+    // whole sample of the context (a start between two samples would play the part interpolated).
+    const frameAt = (seconds) => Math.ceil(seconds * ctx.sampleRate - 1e-6);
+    let runFrame = previous ? previous.runFrame : frameAt(ctx.currentTime + START_AHEAD_S);
+    let runSample = previous ? previous.runSample : message.start_sample;
+    let startFrame = runFrame + Math.round((message.start_sample - runSample) * ctx.sampleRate / rate);
+    if (startFrame < frameAt(ctx.currentTime + 0.002)) { // too late to join on: a gap in the sound, the lips wait
+      startFrame = runFrame = frameAt(ctx.currentTime + START_AHEAD_S); runSample = message.start_sample; u.late++;
+    }
+    const when = startFrame / ctx.sampleRate;
+    const source = ctx.createBufferSource();
+    source.buffer = buffer;
+    source.connect(sound.out);
+    source.start(when);
+    const segment = { index: message.index, when, ahead: when - ctx.currentTime, offset: message.start_sample / rate,
+      duration: pcm.samples.length / rate, samples: pcm.samples.length, runFrame, runSample, ended: null };
+    source.onended = () => { segment.ended = ctx.currentTime; };
+    u.segments.push(segment); u.sources.push(source);
+  }
+
+  // The utterance's time for the sound heard now: inside a part, its offset plus the time since it started;
+  // in a gap (a late part), the end of the part before. Null before the first part is heard.
+  function utteranceTime(u, heard) {
+    for (let k = u.segments.length - 1; k >= 0; k--) {
+      const seg = u.segments[k];
+      if (seg.when <= heard) return seg.offset + Math.min(heard - seg.when, seg.duration);
+    }
+    return null;
+  }
+
+  function followSound(now) {
+    const u = state.utt;
+    if (!u || !u.active || !u.segments.length) return;
+    const heard = heardTime(u.ctx, now), t = utteranceTime(u, heard);
+    if (t === null) return;
+    u.time = t;
+    if (!u.playing) {
+      u.playing = true; startFade(now); state.speaking = true; state.speech = u.stream;
+      u.marks.motion = Math.round(now - u.started);
+      u.marks.audio = Math.round(now - (heard - u.segments[0].when) * 1000 - u.started);
+      showProgress(u);
+    }
+    if (u.done && t >= u.duration - 1e-6) { u.active = false; state.speaking = false; startFade(now); }
+  }
+
+  function showProgress(u) {
+    if (!u.playing) return;
+    let text = `first sound and motion after ${u.marks.motion} ms (first part from the server after ` +
+      `${u.marks.firstPart} ms, voice ${u.voice})`;
+    if (u.done) {
+      const bytes = u.parts.reduce((sum, part) => sum + part.streamBytes, 0);
+      text += `; ${u.duration.toFixed(1)} s of speech in ${u.parts.length} parts, the last after ` +
+        `${u.marks.lastPart} ms; vertex stream ${(bytes * 8 / u.duration / 1000).toFixed(1)} kbit/s`;
+      if (u.late) text += `; ${u.late} parts came late`;
+    }
+    say(text);
+  }
+
+  async function onMessage(u, message) {
+    if (!u.active) return;
+    if (message.type === "error") throw new Error(message.error);
+    if (message.type === "frames") { // the rest of the first part's frames
+      if (message.stream) placeFrames(u, await decodeStream(message.stream), message.from_frame);
+      return;
+    }
+    if (message.type !== "part") return;
+    const arrived = Math.round(performance.now() - u.started);
+    if (message.stream) placeFrames(u, await decodeStream(message.stream), message.from_frame);
+    const pcm = wavSamples(fromBase64(message.audio));
+    if (!u.active) return;
+    schedulePart(u, message, pcm);
+    if (message.index === 0) u.marks.scheduled = Math.round(performance.now() - u.started);
+    u.parts.push({ index: message.index, arrived, server: message.server_ms, voice: message.voice_ms,
+      fromFrame: message.from_frame, frames: message.frames, startSample: message.start_sample,
+      samples: message.samples, streamBytes: message.stream ? Math.floor(message.stream.length * 3 / 4) : 0 });
+    if (message.index === 0) {
+      u.key = message.utt; u.voice = message.voice; u.marks.firstPart = arrived; u.marks.server = message.server_ms;
+      state.info.sample_rates = { ...(state.info.sample_rates || {}), [$("voice").value]: message.sample_rate };
+      $("speak").disabled = false; // Speak again interrupts
+    }
+    if (message.last) {
+      u.done = true; u.duration = (message.start_sample + message.samples) / message.sample_rate;
+      u.stream.duration = u.duration; u.marks.lastPart = arrived;
+      state.lastUtt = message.utt; $("download").disabled = false;
+      showProgress(u);
+    }
+  }
+
+  async function readLines(response, handle) {
+    const reader = response.body.getReader(), decoder = new TextDecoder();
+    let text = "";
+    for (;;) {
+      const { value, done } = await reader.read();
+      if (value) text += decoder.decode(value, { stream: true });
+      for (let nl = text.indexOf("\n"); nl >= 0; nl = text.indexOf("\n")) {
+        const line = text.slice(0, nl);
+        text = text.slice(nl + 1);
+        if (line.trim()) await handle(JSON.parse(line));
+      }
+      if (done) return;
+    }
+  }
+
   async function speak() {
     if (!state.sid) { fail("choose a face image first"); return; }
     const text = $("text").value;
     if (!text.trim()) { fail("type some Chinese text first"); return; }
     clearError();
     const started = performance.now();
+    stopUtterance(state.utt, started); // Speak while speaking starts afresh
+    const ctx = audioContext(voiceRate()); // while the key press or click still counts as the user's gesture
+    const u = newUtterance(started, ctx);
+    state.utt = u; state.timing = u.marks;
     $("speak").disabled = true; say("speaking…");
     try {
-      const body = await (await postJSON(`/api/s/${state.sid}/speak`, { ...lifeSettings(), text })).json();
-      const answered = performance.now();
-      const stream = await decodeStream(body.stream);
-      state.timing = { answer: Math.round(answered - started), decoded: Math.round(performance.now() - started) };
-      const audio = $("audio");
-      if (audio.dataset.url) URL.revokeObjectURL(audio.dataset.url);
-      const url = URL.createObjectURL(new Blob([fromBase64(body.audio)], { type: "audio/wav" }));
-      audio.dataset.url = url; audio.src = url;
-      state.pendingSpeech = stream; state.speakStarted = started; state.lastUtt = body.utt;
-      state.lastBody = { duration: body.duration, stream_bytes: body.stream_bytes, server_ms: body.server_ms, voice: body.voice };
-      await audio.play();
-      $("download").disabled = false;
+      const response = await postJSON(`/api/s/${state.sid}/speak/stream`, { ...lifeSettings(), text, whole: state.whole },
+        u.controller.signal);
+      u.marks.response = Math.round(performance.now() - started);
+      await readLines(response, (message) => onMessage(u, message));
+      if (u.active && !u.done) throw new Error("the speech stopped before its end; press Speak again");
     } catch (error) {
-      if (!$("error").textContent) fail(`cannot play the sound (${error.message})`);
+      if (u.controller.signal.aborted && state.utt !== u) return; // interrupted by a new Speak
+      if ($("error").hidden) fail(error.message); // (an HTTP error is shown already)
+      stopUtterance(u, performance.now());
       say("");
     } finally {
-      $("speak").disabled = false;
+      if (state.utt === u) $("speak").disabled = false;
     }
-  }
-
-  function onPlaying() {
-    if (!state.pendingSpeech) return;
-    const now = performance.now();
-    startFade(now);
-    state.speech = state.pendingSpeech; state.pendingSpeech = null; state.speaking = true;
-    state.latencyMs = Math.round(now - state.speakStarted);
-    if (state.timing) state.timing.playing = state.latencyMs;
-    const b = state.lastBody, kbit = (b.stream_bytes * 8 / b.duration / 1000).toFixed(1);
-    say(`first sound and motion after ${state.latencyMs} ms (server ${b.server_ms.total} ms, voice ${b.voice}); ` +
-        `${b.duration.toFixed(1)} s of speech, vertex stream ${kbit} kbit/s`);
-  }
-
-  function onEnded() {
-    startFade(performance.now());
-    state.speaking = false;
   }
 
   // ------------------------------------------------------------------ the face
@@ -389,7 +583,8 @@
     image.src = `/api/s/${body.session}/image.png`;
     try { await image.decode(); } catch (_) { fail("the browser cannot show this image"); return; }
     state.sid = body.session; state.width = body.width; state.height = body.height; state.image = image;
-    state.idle = null; state.speech = null; state.speaking = false; state.expr = null; state.preview = null;
+    stopUtterance(state.utt, performance.now());
+    state.idle = null; state.speech = null; state.utt = null; state.speaking = false; state.expr = null; state.preview = null;
     $("edit-expr").checked = false;
     applyMask(body.mask);
     state.scale = Math.min(1, MAX_CSS / Math.max(body.width, body.height));
@@ -560,12 +755,11 @@
       // Enter speaks; Shift+Enter is a new line; Enter that confirms an input-method candidate is left alone.
       if (e.key === "Enter" && !e.shiftKey && !e.isComposing && e.keyCode !== 229) { e.preventDefault(); speak(); }
     });
-    $("audio").addEventListener("playing", onPlaying);
-    $("audio").addEventListener("ended", onEnded);
-    $("audio").addEventListener("pause", onEnded);
     for (const id of ["voice", "emotion", "strength", "coarticulation", "blink", "head", "jitter"]) {
       $(id).addEventListener("change", reloadIdle);
     }
+    $("voice").addEventListener("change", () => audioContext(voiceRate()));
+    audioContext(voiceRate()); // opened now, so that Speak does not wait for it
     $("download").addEventListener("click", async () => {
       say("rendering the MP4 on the server…");
       try {

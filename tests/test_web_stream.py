@@ -1,0 +1,261 @@
+"""Speech streamed part by part (``POST /api/s/{id}/speak/stream``): the protocol, and that the parts add up
+to exactly the whole sentence animated in one go. Real voices throughout; the timing test runs a real server."""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import socket
+import statistics
+import threading
+import time
+import wave
+
+import numpy as np
+import pytest
+
+pytest.importorskip("fastapi")
+httpx = pytest.importorskip("httpx")
+pytest.importorskip("multipart")
+
+import cv2  # noqa: E402
+from fastapi.testclient import TestClient  # noqa: E402
+
+from imagetalk import pipeline  # noqa: E402
+from imagetalk.face.mask import load_talk_mask  # noqa: E402
+from imagetalk.speech import join_speech  # noqa: E402
+from imagetalk.types import Speech  # noqa: E402
+from imagetalk.web.app import LEAD_S, TAIL_S, create_app, warm_up  # noqa: E402
+from imagetalk.web.codec import decode_stream, encode_stream  # noqa: E402
+from imagetalk.web.streaming import first_change_s  # noqa: E402
+
+MASK = load_talk_mask()
+CLAUSES = "你好，我是孫中山。歡迎來到台灣。"
+
+
+@pytest.fixture(scope="module")
+def png_bytes(astronaut) -> bytes:
+    ok, data = cv2.imencode(".png", cv2.cvtColor(astronaut, cv2.COLOR_RGB2BGR))
+    assert ok
+    return data.tobytes()
+
+
+@pytest.fixture(scope="module")
+def client() -> TestClient:
+    with TestClient(create_app(max_sessions=4)) as test_client:
+        yield test_client
+
+
+@pytest.fixture(scope="module")
+def sid(client, png_bytes) -> str:
+    return client.post("/api/face", files={"file": ("a.png", png_bytes)}).json()["session"]
+
+
+def _lines(response) -> list[dict]:
+    """All the lines of a streamed answer."""
+    assert response.status_code == 200, response.text
+    assert response.headers["content-type"].startswith("application/x-ndjson")
+    return [json.loads(line) for line in response.text.splitlines() if line.strip()]
+
+
+def _parts(lines: list[dict]) -> list[dict]:
+    """The parts (with sound); the second line holds the rest of the first part's frames."""
+    assert lines[0]["type"] == "part" and lines[0]["frames"] == 12, "the first part carries its first 0.4 s"
+    assert lines[1]["type"] == "frames" and lines[1]["from_frame"] == 12
+    assert all(line["type"] == "part" for line in lines[2:])
+    return [line for line in lines if line["type"] == "part"]
+
+
+def _pcm(message: dict) -> tuple[int, np.ndarray]:
+    with wave.open(io.BytesIO(base64.b64decode(message["audio"]))) as audio:
+        return audio.getframerate(), np.frombuffer(audio.readframes(audio.getnframes()), "<i2")
+
+
+def _assemble(messages: list[dict]) -> np.ndarray:
+    """The frames as the page holds them at the end: each part overwrites from its first frame on."""
+    frames = np.zeros((0, len(MASK.vertices), 2))
+    for message in messages:
+        chunk = decode_stream(base64.b64decode(message["stream"]))[1] if message["stream"] else frames[:0]
+        assert message["from_frame"] <= len(frames), "a part may not leave a hole in the stream"
+        frames = np.concatenate([frames[:message["from_frame"]], chunk])
+        assert len(frames) == message["frames"]
+    return frames
+
+
+def _whole_frames(session, speech: Speech, timeline) -> np.ndarray:
+    """The vertex stream of the whole utterance in one go, as the whole-sentence ``/speak`` makes it."""
+    poser = session.poser
+    video = pipeline.Video(speech, timeline, 30, None, lambda t: pipeline.pose_at(poser, timeline, t), session.face)
+    return decode_stream(encode_stream(list(video.offsets()), 30))[1]
+
+
+@pytest.mark.parametrize("settings", [{"jitter": 1.0}, {"emotion": "happy", "strength": 0.8, "head": 2.0,
+                                                        "coarticulation": "neutral"}])
+def test_parts_add_up_to_exactly_the_whole_utterance(client, sid, settings):
+    lines = _lines(client.post(f"/api/s/{sid}/speak/stream", json={"text": CLAUSES, "voice": "espeak", **settings}))
+    messages = _parts(lines)
+    voiced = list(pipeline.speak_stream(CLAUSES, "espeak"))  # the same voice, clause by clause
+    assert len(voiced) >= 3 and len(messages) == len(voiced) + 1, "one part per clause, then the silent tail"
+    assert [m["index"] for m in messages] == list(range(len(messages)))
+    assert [m["last"] for m in messages] == [False] * (len(messages) - 1) + [True]
+    assert len({m["utt"] for m in messages}) == 1
+    # The sound: back to back, the lead silence first and the tail last, each part the voice's own piece.
+    rate = voiced[0].sample_rate
+    lead, tail = round(LEAD_S * rate), round(TAIL_S * rate)
+    position = 0
+    pieces = []
+    for message in messages:
+        assert message["start_sample"] == position and message["sample_rate"] == rate
+        wav_rate, samples = _pcm(message)
+        assert wav_rate == rate and len(samples) == message["samples"]
+        pieces.append(samples)
+        position += len(samples)
+    # (espeak's length varies by a few milliseconds from run to run, so lengths are compared loosely.)
+    expected = [lead + len(voiced[0].audio), *(len(v.audio) for v in voiced[1:]), tail]
+    assert np.allclose([len(p) for p in pieces], expected, atol=0.02 * rate)
+    assert len(pieces[-1]) == tail
+    sound = np.concatenate(pieces)
+    assert not sound[:lead].any() and not sound[-tail:].any() and np.abs(sound[lead:]).max() > 3000
+    assert messages[-1]["duration"] == pytest.approx(position / rate, abs=1e-9)
+    # What is kept for the MP4 is that very sound, and the syllables of the text.
+    session = client.app.state.sessions.get(sid)
+    kept = session.utterances[messages[0]["utt"]]
+    assert np.array_equal(np.round(np.clip(kept.speech.audio, -1, 1) * 32767).astype("<i2"), sound)
+    assert kept.speech.items == tuple(i for v in voiced for i in v.items)
+    # The motion: the whole utterance's timeline (blinks, head, emotion), equal to one animate() of it all.
+    assert kept.timeline == pipeline.animate(kept.speech, kept.settings, kept.timeline.seed)
+    frames = _assemble(lines)
+    whole = _whole_frames(session, kept.speech, kept.timeline)
+    assert frames.shape == whole.shape
+    assert np.array_equal(frames, whole), "the streamed frames are those of the whole sentence"
+    # Only the last moments of a part change when the next arrives: few frames are sent twice.
+    assert all(m["from_frame"] > 0 for m in lines[1:])
+    resent = sum(prev["frames"] - m["from_frame"] for prev, m in zip(lines, lines[1:], strict=False))
+    assert resent < 0.25 * len(frames), resent
+    if settings.get("emotion"):
+        assert kept.timeline.emotions and kept.timeline.emotions[0].name == "happy"
+        assert kept.timeline.emotions[-1].end_s > kept.speech.duration_s
+    assert kept.timeline.blinks_s, "blinks belong to the whole utterance"
+
+
+def test_streamed_utterance_downloads_and_whole_mode_sends_one_part(client, sid):
+    messages = _lines(client.post(f"/api/s/{sid}/speak/stream", json={"text": "你好", "voice": "espeak"}))
+    video = client.post(f"/api/s/{sid}/video", json={"utt": messages[0]["utt"]})
+    assert video.status_code == 200 and video.content[4:8] == b"ftyp"
+    lines = _lines(client.post(f"/api/s/{sid}/speak/stream", json={"text": CLAUSES, "voice": "espeak",
+                                                                    "whole": True}))
+    whole = _parts(lines)
+    assert len(whole) == 2 and whole[1]["samples"] == round(TAIL_S * whole[1]["sample_rate"])
+    session = client.app.state.sessions.get(sid)
+    kept = session.utterances[whole[0]["utt"]]
+    raw = pipeline.speak(CLAUSES, "espeak")
+    assert len(kept.speech.audio) == pytest.approx(len(pipeline.pad_speech(raw, LEAD_S, TAIL_S).audio),
+                                                   abs=0.02 * raw.sample_rate)  # espeak varies a little
+    assert len(kept.speech.items) == len(raw.items)
+    assert np.array_equal(_assemble(lines), _whole_frames(session, kept.speech, kept.timeline))
+    assert client.get("/api/info").json()["sample_rates"]["espeak"] == raw.sample_rate
+
+
+@pytest.mark.parametrize("body, status, words", [
+    ({"text": "   ", "voice": "espeak"}, 400, "text"),
+    ({"text": "字" * 2001, "voice": "espeak"}, 422, "text"),
+    ({"text": "你好", "voice": "espeak", "emotion": "bored"}, 400, "emotion"),
+    ({"text": "你好", "voice": "espeak", "whole": "perhaps"}, 422, "whole"),
+    ({"text": "abc", "voice": "espeak"}, 400, ""),
+])
+def test_errors_before_the_first_part_are_one_line_json(client, sid, body, status, words):
+    response = client.post(f"/api/s/{sid}/speak/stream", json=body)
+    assert response.status_code == status, response.text
+    message = response.json()["error"]
+    assert words in message and "\n" not in message
+    gone = client.post("/api/s/nobody/speak/stream", json={"text": "你好", "voice": "espeak"})
+    assert gone.status_code == 404 and "choose the image again" in gone.json()["error"]
+
+
+def test_a_long_text_is_merged_into_fewer_parts_once_the_page_has_plenty_to_play(client, sid):
+    text = "我們明天一起去公園玩，好不好？" * 40
+    lines = _lines(client.post(f"/api/s/{sid}/speak/stream", json={"text": text, "voice": "espeak",
+                                                                    "jitter": 0.0, "head": 0.0}))
+    messages = _parts(lines)
+    clauses = len(list(pipeline.speak_stream(text, "espeak")))
+    assert 2 <= len(messages) < clauses / 2, (len(messages), clauses)
+    session = client.app.state.sessions.get(sid)
+    kept = session.utterances[messages[0]["utt"]]
+    assert sum(m["samples"] for m in messages) == len(kept.speech.audio)
+    assert np.array_equal(_assemble(lines), _whole_frames(session, kept.speech, kept.timeline))
+
+
+def test_first_change_is_where_the_pose_first_differs(astronaut):
+    face = pipeline.fit_face(astronaut)
+    poser = pipeline.Poser.for_face(face)
+    settings = pipeline.Settings(emotions=(("sad", 0.6),))
+    voiced = list(pipeline.speak_stream(CLAUSES, "espeak"))
+
+    old = pipeline.animate(pipeline.pad_speech(join_speech(voiced[:1]), LEAD_S, 0.0), settings, 9)
+    new = pipeline.animate(pipeline.pad_speech(join_speech(voiced[:2]), LEAD_S, 0.0), settings, 9)
+    changed = first_change_s(old, new)
+    assert 0.0 < changed < old.duration_s
+    times = np.arange(0.0, old.duration_s, 1 / 120)
+    differs = [t for t in times if np.abs(pipeline.pose_at(poser, old, t) - pipeline.pose_at(poser, new, t)).max() > 0]
+    assert differs, "the next clause changes the end of the first one"
+    assert changed <= differs[0], "conservative: never later than the first real change"
+    assert differs[0] - changed < 0.5, "and not needlessly early"
+    assert first_change_s(old, old) == old.duration_s
+
+
+# ---------------------------------------------------------------------------------------- a real server
+
+
+@pytest.fixture(scope="module")
+def live_server():
+    pytest.importorskip("uvicorn")
+    import uvicorn
+
+    try:
+        pipeline.speak("你好", "neural")
+    except Exception as error:  # noqa: BLE001 - no models (no network): nothing to time
+        pytest.skip(f"the neural voice is not available: {error}")
+    warm_up()
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    server = uvicorn.Server(uvicorn.Config(create_app(), host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20
+    while not server.started:
+        assert time.monotonic() < deadline, "the server did not start"
+        time.sleep(0.05)
+    yield f"http://127.0.0.1:{port}"
+    server.should_exit = True
+    thread.join(10)
+
+
+@pytest.mark.slow
+def test_the_first_part_arrives_long_before_the_whole_sentence(live_server, png_bytes):
+    with httpx.Client(base_url=live_server, timeout=60) as http:
+        session = http.post("/api/face", files={"file": ("a.png", png_bytes)}).json()["session"]
+
+        def timed(whole: bool) -> tuple[float, float, int]:
+            started = time.perf_counter()
+            first = None
+            count = 0
+            body = {"text": CLAUSES, "voice": "neural", "whole": whole}
+            with http.stream("POST", f"/api/s/{session}/speak/stream", json=body) as response:
+                assert response.status_code == 200
+                for line in response.iter_lines():
+                    if line.strip() and json.loads(line)["type"] == "part":
+                        count += 1
+                        first = first or time.perf_counter() - started
+            return first, time.perf_counter() - started, count
+
+        streamed, whole = [], []
+        for _ in range(3):
+            streamed.append(timed(False))
+            whole.append(timed(True))
+    assert all(count >= 3 for _, _, count in streamed), "several parts, then the tail"
+    assert all(count == 2 for _, _, count in whole)
+    first = statistics.median(f for f, _, _ in streamed)
+    assert first < 0.6 * statistics.median(end for _, end, _ in streamed), streamed
+    assert first < 0.6 * statistics.median(f for f, _, _ in whole), (streamed, whole)
