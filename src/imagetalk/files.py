@@ -1,13 +1,16 @@
 """Writing files so that nothing half-written is ever left under the user's name.
 
 Shared by every stage that writes (like :mod:`imagetalk.types` and
-:mod:`imagetalk.errors`, it imports nothing of ours).
+:mod:`imagetalk.errors`, it imports nothing of ours). Also here: a sound track
+kept in a nameless temporary file instead of memory (:class:`SampleSpool`), so
+a long job's memory does not grow with its length.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import mmap
 import os
 import tempfile
 import time
@@ -15,9 +18,11 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from imagetalk.errors import ImageTalkError, OutputError
 
-__all__ = ["atomic_path", "check_output_path", "read_json"]
+__all__ = ["atomic_path", "check_output_path", "read_json", "SampleSpool", "release_pages"]
 
 
 #: A temporary file this old was left by a killed process (SIGKILL cannot be caught): it is removed.
@@ -118,3 +123,104 @@ def read_json(path: str | os.PathLike[str], error: type[ImageTalkError], what: s
         raise error(f"{what} {name!r} does not exist; {missing_fix}") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as failure:
         raise error(f"{what} {name!r} is not valid JSON ({failure}); {invalid_fix}") from None
+
+
+# ----------------------------------------------------------------------------- sound tracks on disk
+
+
+class SampleSpool:
+    """A float32 sound track written piece by piece to a temporary file, then read back mapped from it.
+
+    The file never has a name (``tempfile.TemporaryFile``: created unlinked), so
+    nothing is left behind whatever happens to the process, SIGKILL included;
+    its space is freed when the last array mapped from it is gone. Only the
+    piece being appended is in memory, and the pages of the mapped track are
+    read on demand (and can be given back with :func:`release_pages`), so a
+    30-minute track costs about as much memory as a 1-minute one.
+
+    Parameters
+    ----------
+    folder : path-like, optional
+        Where the file's space is taken; the system's temporary folder by default.
+
+    Examples
+    --------
+    >>> with SampleSpool() as spool:
+    ...     spool.append(np.zeros(3, np.float32))
+    ...     spool.append(np.ones(2, np.float32))
+    ...     track = spool.samples()
+    >>> track.tolist()
+    [0.0, 0.0, 0.0, 1.0, 1.0]
+    """
+
+    def __init__(self, folder: str | os.PathLike[str] | None = None) -> None:
+        try:
+            self._file = tempfile.TemporaryFile(dir=folder)  # noqa: SIM115 - open for the spool's life
+        except OSError as error:
+            raise OutputError(f"cannot make a temporary file for the sound track in "
+                              f"{str(folder or tempfile.gettempdir())!r} ({error.strerror}); set TMPDIR to a "
+                              "writable folder") from None
+        self._length = 0
+
+    def __len__(self) -> int:
+        return self._length
+
+    def __enter__(self) -> SampleSpool:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    def append(self, samples: np.ndarray) -> None:
+        """Add samples (converted to little-endian float32) at the end of the track."""
+        data = np.ascontiguousarray(samples, dtype="<f4")
+        try:
+            self._file.write(data)
+        except OSError as error:
+            raise OutputError(f"cannot write the sound track to a temporary file ({error.strerror}); free some "
+                              "disk space or set TMPDIR to another folder") from None
+        self._length += len(data)
+
+    def samples(self) -> np.ndarray:
+        """The whole track as a read-only (N,) float32 array mapped from the file (no copy in memory)."""
+        if self._length == 0:
+            return np.zeros(0, np.float32)
+        self._file.flush()
+        # The mapping holds its own handle on the file, so the spool may be closed and the array lives on.
+        mapped = mmap.mmap(self._file.fileno(), self._length * 4, access=mmap.ACCESS_READ)
+        return np.frombuffer(mapped, "<f4")
+
+    def close(self) -> None:
+        """Close the file; arrays already returned by :meth:`samples` stay valid."""
+        self._file.close()
+
+
+def _mapping(array: np.ndarray) -> mmap.mmap | None:
+    """The memory map an array (or a view of one) was made from by :meth:`SampleSpool.samples`, if any."""
+    owner: object = array
+    while isinstance(owner, np.ndarray):
+        owner = owner.base
+    if isinstance(owner, memoryview):
+        owner = owner.obj
+    return owner if isinstance(owner, mmap.mmap) else None
+
+
+def release_pages(array: np.ndarray, stop: int) -> None:
+    """Give back the memory of ``array[:stop]`` (and of the track before it) if it is mapped from a spool.
+
+    Pages of a file mapping that have been read stay in the process's resident
+    memory until it is unmapped (or memory runs short); a reader that goes
+    through a long track once calls this behind itself, so the track is never
+    resident as a whole. The data is unchanged: it is read again from the file
+    if touched. A no-op for arrays not made by :meth:`SampleSpool.samples` and
+    where ``madvise`` is missing.
+    """
+    mapped = _mapping(array)
+    if mapped is None or not hasattr(mmap, "MADV_DONTNEED") or stop <= 0 or array.ndim != 1 \
+            or array.strides[0] <= 0:
+        return
+    start_address = np.frombuffer(mapped, np.uint8, count=1).ctypes.data
+    end = array.ctypes.data - start_address + min(stop, len(array)) * array.strides[0]
+    end -= end % mmap.PAGESIZE  # whole pages only: the page under the reader's position is still in use
+    if end > 0:
+        mapped.madvise(mmap.MADV_DONTNEED, 0, end)

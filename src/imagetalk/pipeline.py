@@ -36,7 +36,7 @@ from imagetalk.animate.life import (
 from imagetalk.animate.pose import blend_offsets, mouth_weights
 from imagetalk.animate.timing import TimingRules, build_timeline
 from imagetalk.animate.visemes import SHAPES, viseme
-from imagetalk.errors import FaceNotFoundError, ImageInputError, SettingsError, TimelineFileError
+from imagetalk.errors import FaceNotFoundError, ImageInputError, SettingsError, TimelineFileError, VoiceError
 from imagetalk.face.landmarks import find_faces
 from imagetalk.face.mask import (
     expression_to_image,
@@ -49,12 +49,12 @@ from imagetalk.face.mask import (
     load_user_expressions,
     save_fitted_mask,
 )
-from imagetalk.files import atomic_path, read_json
+from imagetalk.files import SampleSpool, atomic_path, read_json
 from imagetalk.media.image import is_video, load_image, video_frames, write_png
 from imagetalk.media.video import frame_count, write_mp4
 from imagetalk.render.face import FaceRenderer
 from imagetalk.render.overlay import draw_mesh
-from imagetalk.speech import DEFAULT_VOICE, VOICE_NAMES, get_voice, speak_clauses
+from imagetalk.speech import DEFAULT_VOICE, VOICE_NAMES, get_voice, speak_clauses, speak_into
 from imagetalk.text.syllables import display_text, format_reading, to_items
 from imagetalk.types import (
     EmotionSegment,
@@ -70,7 +70,7 @@ from imagetalk.types import (
 __all__ = [
     "Settings", "TimingRules", "LifeSettings", "Face", "Video", "EMOTIONS",
     "read_face", "fit_face", "load_talk_mask", "expression_pool",
-    "speak", "speak_stream", "pad_speech", "animate", "idle_timeline",
+    "speak", "speak_stream", "pad_speech", "speak_padded", "animate", "idle_timeline",
     "Poser", "pose_at", "renderer", "say", "video_of", "replay", "load_timeline",
     "write_exports", "items_json", "reading_line", "save_mask", "save_preview",
 ]
@@ -289,9 +289,43 @@ def pad_speech(speech: Speech, lead_s: float = 0.25, tail_s: float = 0.35) -> Sp
     tail = round(tail_s * speech.sample_rate)
     audio = np.concatenate([np.zeros(lead, np.float32), np.asarray(speech.audio, np.float32),
                             np.zeros(tail, np.float32)])
-    spans = tuple((start + lead / speech.sample_rate, end + lead / speech.sample_rate)
-                  for start, end in speech.spans_s)
-    return Speech(audio, speech.sample_rate, speech.items, spans, speech.voice)
+    return Speech(audio, speech.sample_rate, speech.items, _shifted(speech.spans_s, lead / speech.sample_rate),
+                  speech.voice)
+
+
+def _shifted(spans: tuple[tuple[float, float], ...], shift_s: float) -> tuple[tuple[float, float], ...]:
+    return tuple((start + shift_s, end + shift_s) for start, end in spans)
+
+
+def speak_padded(text: str, voice: str = DEFAULT_VOICE, rate: float = 1.0, lead_s: float = 0.25,
+                 tail_s: float = 0.35) -> Speech:
+    """``pad_speech(speak(text, voice, rate), lead_s, tail_s)``, without holding the sound track in memory.
+
+    The text is spoken clause by clause (:func:`~imagetalk.speech.speak_into`)
+    and each clause's samples go straight to a nameless temporary file
+    (:class:`~imagetalk.files.SampleSpool`); only the syllables' spans stay in
+    memory. The returned audio is a read-only array mapped from that file, so
+    a 30-minute text takes about the memory of a short one, and the file
+    disappears with the array (or the process).
+
+    Returns
+    -------
+    Speech
+        Equal to ``pad_speech(speak(text, voice, rate), lead_s, tail_s)``:
+        the same samples and the same spans.
+    """
+    items = to_items(text)  # as speak(): the text is checked before the voice is loaded
+    spoken = _voice(voice)
+    sample_rate = spoken.sample_rate
+    lead, tail = round(lead_s * sample_rate), round(tail_s * sample_rate)
+    with SampleSpool() as spool:
+        spool.append(np.zeros(lead, np.float32))
+        joined = speak_into(spoken, items, rate, spool.append)
+        if joined.sample_rate != sample_rate:  # a voice must speak at the rate it announces
+            raise VoiceError(f"voice {voice!r} announced {sample_rate} Hz but spoke at {joined.sample_rate} Hz")
+        spool.append(np.zeros(tail, np.float32))
+        audio = spool.samples()
+    return Speech(audio, sample_rate, joined.items, _shifted(joined.spans_s, lead / sample_rate), joined.voice)
 
 
 def animate(speech: Speech, settings: Settings = Settings(), seed: int = 0) -> Timeline:
@@ -447,7 +481,9 @@ def say(image: str | os.PathLike[str] | np.ndarray | Face, text: str, settings: 
     Returns
     -------
     Video
-        Call ``.save("out.mp4")`` to write it.
+        Call ``.save("out.mp4")`` to write it. Its sound track is kept in a
+        nameless temporary file, not in memory (see :func:`speak_padded`), so
+        the text may be as long as you like.
 
     Examples
     --------
@@ -461,7 +497,7 @@ def say(image: str | os.PathLike[str] | np.ndarray | Face, text: str, settings: 
     else:
         pixels, name = read_face(image)
         face = fit_face(pixels, name)
-    speech = pad_speech(speak(text, settings.voice, settings.rate))
+    speech = speak_padded(text, settings.voice, settings.rate)
     timeline = animate(speech, settings, seed)
     return video_of(face, speech, timeline, settings, pool)
 

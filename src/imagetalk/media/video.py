@@ -19,7 +19,7 @@ import av
 import numpy as np
 from tqdm import tqdm
 
-from imagetalk.files import atomic_path
+from imagetalk.files import atomic_path, release_pages
 
 __all__ = ["frame_count", "write_mp4"]
 
@@ -72,10 +72,12 @@ def write_mp4(path: str | os.PathLike[str], frames: Iterable[np.ndarray], n_fram
 
 def _encode(path: Path, frames: Iterable[np.ndarray], n_frames: int, fps: int, audio: np.ndarray,
             sample_rate: int, progress: bool) -> None:
-    """Render (the caller's iterator) on this thread while a second thread encodes.
+    """Render (the caller's iterator) on this thread while a second thread encodes and muxes.
 
     A bounded queue keeps at most a few frames in memory, so a long job streams
-    instead of piling up; libx264 releases the GIL, so the two overlap.
+    instead of piling up; libx264 releases the GIL, so the two overlap. The
+    sound is encoded alongside the frames (see :class:`_Sound`), so neither
+    its packets nor, for a track mapped from a file, its samples pile up.
     """
     total_samples = round(n_frames * sample_rate / fps)
     # No padded copy of the whole track: chunks are cut from it, and silence fills out the last ones.
@@ -83,13 +85,9 @@ def _encode(path: Path, frames: Iterable[np.ndarray], n_frames: int, fps: int, a
     queue: Queue[np.ndarray | None] = Queue(maxsize=_QUEUE_FRAMES)  # re-bounded by bytes at the first frame
     failure: list[BaseException] = []
     with av.open(str(path), mode="w", format="mp4") as container:
-        sound = container.add_stream("aac", rate=sample_rate, layout="mono")
-        encoder = threading.Thread(target=_encode_video, args=(container, queue, fps, failure), daemon=True)
-        # The sound is known before the first frame: encode it meanwhile, mux it at the end.
-        audio_packets: list = []
-        audio_thread = threading.Thread(target=_encode_audio,
-                                        args=(sound, samples, total_samples, sample_rate, audio_packets), daemon=True)
-        audio_thread.start()
+        sound = _Sound(container, samples, total_samples, sample_rate)
+        encoder = threading.Thread(target=_encode_video, args=(container, queue, fps, n_frames, sound, failure),
+                                   daemon=True)
         bar = tqdm(total=n_frames, unit="frame", desc="rendering", disable=not progress, leave=False)
         written = 0
         try:
@@ -115,24 +113,55 @@ def _encode(path: Path, frames: Iterable[np.ndarray], n_frames: int, fps: int, a
             raise failure[0]
         if written != n_frames:
             raise RuntimeError(f"expected {n_frames} frames, got {written}")
-        audio_thread.join()
-        for packet in audio_packets:
-            container.mux(packet)
 
 
-def _encode_audio(sound, samples: np.ndarray, total: int, sample_rate: int, packets: list) -> None:
-    """Encode exactly ``total`` samples: the track, cut or padded with silence to the video's length."""
-    for start in range(0, total, _AAC_FRAME):
-        size = min(_AAC_FRAME, total - start)
-        chunk = samples[start:start + size]
-        if len(chunk) < size:
-            chunk = np.concatenate([chunk, np.zeros(size - len(chunk), np.float32)])
-        frame = av.AudioFrame.from_ndarray(np.ascontiguousarray(chunk)[None, :], format="flt", layout="mono")
-        frame.sample_rate = sample_rate
-        frame.pts = start
-        frame.time_base = Fraction(1, sample_rate)
-        packets.extend(sound.encode(frame))
-    packets.extend(sound.encode(None))
+class _Sound:
+    """The AAC stream, encoded and muxed a little at a time, in step with the video.
+
+    Exactly ``total`` samples are encoded: the track, cut or padded with
+    silence to the video's length, in frames of 1024 samples from sample 0, so
+    the packets are the same however the work is spread over time. Muxing them
+    as the video goes keeps the file interleaved and no packet list in memory;
+    reading the track in order and releasing what has been read keeps a track
+    mapped from a file (:class:`~imagetalk.files.SampleSpool`) from becoming
+    resident as a whole.
+    """
+
+    _RELEASE = 64 * _AAC_FRAME  # give back read pages about every 256 kB of samples
+
+    def __init__(self, container, samples: np.ndarray, total: int, sample_rate: int) -> None:
+        self._stream = container.add_stream("aac", rate=sample_rate, layout="mono")
+        self._container = container
+        self._samples = samples
+        self._total = total
+        self.sample_rate = sample_rate
+        self._next = 0  # first sample not yet encoded
+        self._released = 0
+
+    def encode_until(self, stop: int) -> None:
+        """Encode and mux every whole AAC frame of samples before ``stop`` (everything left at ``total``)."""
+        stop = min(stop, self._total)
+        while self._next < stop and (self._next + _AAC_FRAME <= stop or stop == self._total):
+            start = self._next
+            size = min(_AAC_FRAME, self._total - start)
+            chunk = self._samples[start:start + size]
+            if len(chunk) < size:
+                chunk = np.concatenate([chunk, np.zeros(size - len(chunk), np.float32)])
+            frame = av.AudioFrame.from_ndarray(np.ascontiguousarray(chunk)[None, :], format="flt", layout="mono")
+            frame.sample_rate = self.sample_rate
+            frame.pts = start
+            frame.time_base = Fraction(1, self.sample_rate)
+            self._container.mux(self._stream.encode(frame))
+            self._next = start + size
+            if self._next - self._released >= self._RELEASE:
+                release_pages(self._samples, self._next)
+                self._released = self._next
+
+    def finish(self) -> None:
+        """Encode what is left and flush the encoder."""
+        self.encode_until(self._total)
+        self._container.mux(self._stream.encode(None))
+        release_pages(self._samples, len(self._samples))
 
 
 def _finish(queue: Queue, encoder: threading.Thread) -> None:
@@ -149,7 +178,8 @@ def _finish(queue: Queue, encoder: threading.Thread) -> None:
     encoder.join()
 
 
-def _encode_video(container, queue: Queue, fps: int, failure: list[BaseException]) -> None:
+def _encode_video(container, queue: Queue, fps: int, n_frames: int, sound: _Sound,
+                  failure: list[BaseException]) -> None:
     video = None
     try:
         index = 0
@@ -166,8 +196,12 @@ def _encode_video(container, queue: Queue, fps: int, failure: list[BaseException
             frame.time_base = Fraction(1, fps)
             container.mux(video.encode(frame))
             index += 1
+            # The sound up to the end of this frame (muxed only once both streams exist: the header lists both).
+            sound.encode_until(index * sound.sample_rate // fps)
         if video is not None:
             container.mux(video.encode(None))
+        if index == n_frames:  # not after an interruption: the file is thrown away, so skip the rest of the sound
+            sound.finish()
     except BaseException as error:  # handed to the rendering thread, which re-raises it
         failure.append(error)
         # Drain so the producer is never left blocked on a full queue.

@@ -3,10 +3,11 @@
 Voices (``get_voice(name)``): ``"neural"`` (natural, the default), ``"espeak"``
 (fast, for tests) and ``"pool:DIR"`` (the paper's pool of recorded syllables).
 Each has ``speak(items, rate=1.0) -> Speech``; :func:`speak_clauses` yields the
-speech clause by clause so playback can start early.
+speech clause by clause so playback can start early, and :func:`speak_into`
+hands the samples over clause by clause (long texts, in little memory).
 """
 
-from imagetalk.speech._util import join_speech
+from imagetalk.speech._util import Joined, join_into, join_speech
 from imagetalk.speech.neural import ensure_neural_weights
 from imagetalk.speech.pinyin import baker_phones, base_syllables, toned_syllables
 from imagetalk.speech.pool import PoolReport, build_pool, check_pool
@@ -18,6 +19,7 @@ from imagetalk.speech.registry import (
     get_voice,
     list_voices,
     speak_clauses,
+    speak_into,
 )
 
 __all__ = [
@@ -28,7 +30,10 @@ __all__ = [
     "get_voice",
     "list_voices",
     "speak_clauses",
+    "speak_into",
     "join_speech",
+    "join_into",
+    "Joined",
     "ensure_neural_weights",
     "build_pool",
     "check_pool",

@@ -6,7 +6,8 @@ import math
 import os
 import tempfile
 import wave
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -101,6 +102,96 @@ def silence_speech(items: tuple[Item, ...], sample_rate: int, rate: float, voice
     return Speech(np.zeros(cursor, np.float32), sample_rate, items, tuple(spans), voice)
 
 
+@dataclass(frozen=True)
+class Joined:
+    """What :func:`join_into` keeps of consecutive pieces of speech: everything but the samples.
+
+    Attributes
+    ----------
+    sample_rate : int
+        Samples per second.
+    items : tuple of Item
+        The syllables and pauses of all pieces, in order.
+    spans_s : tuple of (float, float)
+        ``(start_s, end_s)`` of each item, from the start of the first piece.
+    n_samples : int
+        Length of the joined audio.
+    voice : str
+        Name of the voice that spoke (that of the first piece).
+    """
+
+    sample_rate: int
+    items: tuple[Item, ...]
+    spans_s: tuple[tuple[float, float], ...]
+    n_samples: int
+    voice: str
+
+
+def join_into(pieces: Iterable[Speech], write: Callable[[np.ndarray], object], whole_samples: bool = False
+              ) -> Joined:
+    """Join consecutive pieces (e.g. from ``speak_clauses``), handing each one's samples to ``write`` as it comes.
+
+    Only the timing is kept, so with ``write`` appending to a file the memory
+    does not grow with the length of the speech.
+
+    Parameters
+    ----------
+    pieces : iterable of Speech
+        Played back to back; spans of each start at its own 0.
+    write : callable
+        Called with each piece's float32 samples, in order.
+    whole_samples : bool
+        How a span is moved to its place. False: its seconds plus the
+        piece's offset in seconds, as :func:`join_speech` does (so this equals
+        it exactly). True: its start and end in whole samples plus the offset,
+        divided by the rate once, as a voice that fills one buffer for a whole
+        text counts (so joining its clauses gives exactly its whole-text spans);
+        the pieces' spans must then lie on samples.
+
+    Raises
+    ------
+    ValueError
+        If there are no pieces or their sample rates differ.
+    """
+    rate: int | None = None
+    voice = ""
+    items: list[Item] = []
+    spans: list[tuple[float, float]] = []
+    offset = 0
+    for piece in pieces:
+        if rate is None:
+            rate, voice = piece.sample_rate, piece.voice
+        elif piece.sample_rate != rate:
+            raise ValueError("join_speech: pieces have different sample rates")
+        items.extend(piece.items)
+        if whole_samples:
+            spans.extend(((offset + round(a * rate)) / rate, (offset + round(b * rate)) / rate)
+                         for a, b in piece.spans_s)
+        else:
+            shift = offset / rate
+            spans.extend((a + shift, b + shift) for a, b in piece.spans_s)
+        audio = piece.audio.astype(np.float32, copy=False)
+        write(audio)
+        offset += len(audio)
+    if rate is None:
+        raise ValueError("join_speech needs at least one piece")
+    return Joined(rate, tuple(items), tuple(spans), offset, voice)
+
+
+def clause_pieces(speak: Callable[[tuple[Item, ...], float], Speech], items: tuple[Item, ...], rate: float,
+                  sample_rate: int, name: str) -> Iterator[Speech]:
+    """``speak`` each clause (see :func:`clauses`) of checked ``items`` in turn; leading pauses as silence.
+
+    For a voice whose clauses do not touch each other (a pause always
+    separates them), the pieces are its whole-text audio cut at the clauses.
+    """
+    for a, b in clauses(items):
+        if any(isinstance(it, Syllable) for it in items[a:b]):
+            yield speak(items[a:b], rate)
+        else:  # leading pauses: voices refuse a text with nothing to say
+            yield silence_speech(items[a:b], sample_rate, rate, name)
+
+
 def join_speech(pieces: Iterable[Speech]) -> Speech:
     """One Speech from consecutive pieces (e.g. from ``speak_clauses``), spans shifted to match.
 
@@ -109,22 +200,9 @@ def join_speech(pieces: Iterable[Speech]) -> Speech:
     ValueError
         If there are no pieces or their sample rates differ.
     """
-    pieces = list(pieces)
-    if not pieces:
-        raise ValueError("join_speech needs at least one piece")
-    rate = pieces[0].sample_rate
-    if any(p.sample_rate != rate for p in pieces):
-        raise ValueError("join_speech: pieces have different sample rates")
-    items: list[Item] = []
-    spans: list[tuple[float, float]] = []
-    offset = 0
-    for p in pieces:
-        shift = offset / rate
-        items.extend(p.items)
-        spans.extend((a + shift, b + shift) for a, b in p.spans_s)
-        offset += len(p.audio)
-    audio = np.concatenate([p.audio.astype(np.float32, copy=False) for p in pieces])
-    return Speech(audio, rate, tuple(items), tuple(spans), pieces[0].voice)
+    chunks: list[np.ndarray] = []
+    joined = join_into(pieces, chunks.append)
+    return Speech(np.concatenate(chunks), joined.sample_rate, joined.items, joined.spans_s, joined.voice)
 
 
 # ----------------------------------------------------------------------------- WAV files

@@ -28,11 +28,12 @@ import logging
 import math
 import re
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from imagetalk.errors import SettingsError, TextInputError, VoiceError
+from imagetalk.speech._util import Joined, clause_pieces, join_into
 from imagetalk.types import Item, Pause, Speech, Syllable
 
 __all__ = ["EspeakVoice"]
@@ -339,6 +340,25 @@ def _syllable_starts(
     return edges[:-1].round().astype(np.int64), False
 
 
+def _checked(items: Sequence[Item], rate: float) -> tuple[tuple[Item, ...], list[str]]:
+    """The items as a tuple and each one's espeak token ("" for a pause), after checking rate and items."""
+    if (
+        not isinstance(rate, (int, float))
+        or not math.isfinite(rate)
+        or not (_RATE_MIN <= rate <= _RATE_MAX)
+    ):
+        raise SettingsError(f"speaking rate {rate!r} is out of range; use a value from 0.5 to 2.0")
+    items = tuple(items)
+    if not any(isinstance(it, Syllable) for it in items):
+        raise TextInputError("there is nothing to say: the text has no syllables; give some Chinese text")
+    for it in items:
+        if not isinstance(it, (Syllable, Pause)):
+            raise TypeError(f"speak() takes Syllable and Pause items, not {type(it).__name__}")
+        if isinstance(it, Pause) and not (math.isfinite(it.seconds) and it.seconds >= 0):
+            raise ValueError(f"pause {it.text!r} has invalid length {it.seconds!r} s")
+    return items, [_token(it) if isinstance(it, Syllable) else "" for it in items]
+
+
 # ----------------------------------------------------------------- the voice
 
 
@@ -410,21 +430,7 @@ class EspeakVoice:
         VoiceError
             If espeak-ng fails.
         """
-        if (
-            not isinstance(rate, (int, float))
-            or not math.isfinite(rate)
-            or not (_RATE_MIN <= rate <= _RATE_MAX)
-        ):
-            raise SettingsError(f"speaking rate {rate!r} is out of range; use a value from 0.5 to 2.0")
-        items = tuple(items)
-        if not any(isinstance(it, Syllable) for it in items):
-            raise TextInputError("there is nothing to say: the text has no syllables; give some Chinese text")
-        for it in items:
-            if not isinstance(it, (Syllable, Pause)):
-                raise TypeError(f"speak() takes Syllable and Pause items, not {type(it).__name__}")
-            if isinstance(it, Pause) and not (math.isfinite(it.seconds) and it.seconds >= 0):
-                raise ValueError(f"pause {it.text!r} has invalid length {it.seconds!r} s")
-        tokens = [_token(it) if isinstance(it, Syllable) else "" for it in items]
+        items, tokens = _checked(items, rate)
 
         pieces: list[np.ndarray] = []
         spans: list[tuple[int, int]] = [(0, 0)] * len(items)  # in samples until the end
@@ -463,6 +469,20 @@ class EspeakVoice:
             spans_s=tuple((a / sr, b / sr) for a, b in spans),
             voice=self.name,
         )
+
+    def speak_into(self, items: Sequence[Item], rate: float, write: Callable[[np.ndarray], object]) -> Joined:
+        """Like :meth:`speak`, with the samples handed to ``write`` clause by clause instead of kept.
+
+        The clauses are the same espeak calls, in the same order, as in
+        :meth:`speak`, and their spans are counted in samples as there, so the
+        samples written and the timing are those :meth:`speak` would give.
+        (espeak's audio depends a little on what the process said before, so
+        "would give" means in the same place in a run.) Everything is checked
+        before the first call.
+        """
+        items, _tokens = _checked(items, rate)
+        return join_into(clause_pieces(self.speak, items, rate, self.sample_rate, self.name), write,
+                         whole_samples=True)
 
     def _speak_chunk(self, engine: _Engine, tokens: list[str]) -> tuple[np.ndarray, list[tuple[int, int]]]:
         """Synthesize one piece of a clause; return trimmed audio and per-syllable sample spans."""

@@ -27,7 +27,16 @@ from pathlib import Path
 import numpy as np
 
 from imagetalk.errors import TextInputError, VoiceError
-from imagetalk.speech._util import check_items, check_rate, read_wav, resample, write_wav
+from imagetalk.speech._util import (
+    Joined,
+    check_items,
+    check_rate,
+    clause_pieces,
+    join_into,
+    read_wav,
+    resample,
+    write_wav,
+)
 from imagetalk.speech.pinyin import baker_phones, parse_spoken, toned_syllables
 from imagetalk.types import Item, Pause, Speech, Syllable
 
@@ -320,8 +329,35 @@ class PoolVoice:
         """
         rate = check_rate(rate)
         items = check_items(items)
+        self._warn_missing(items)
+        return self._join(items, rate)
+
+    def speak_into(self, items: Sequence[Item], rate: float, write: Callable[[np.ndarray], object]) -> Joined:
+        """Like :meth:`speak`, with the samples handed to ``write`` clause by clause instead of kept.
+
+        Slots are crossfaded only within a clause (a pause separates clauses)
+        and spans are counted in samples, so the samples written and the timing
+        are exactly those of :meth:`speak`; the syllables the pool lacks are
+        named in one warning for the whole text, before anything is written.
+        """
+        rate = check_rate(rate)
+        items = check_items(items)
+        self._warn_missing(items)
+        return join_into(clause_pieces(self._join, items, rate, self.sample_rate, self.name), write,
+                         whole_samples=True)
+
+    def _warn_missing(self, items: tuple[Item, ...]) -> None:
+        """One warning naming the syllables the pool lacks (the fallback voice speaks them)."""
+        missing = {it.spoken for it in items if isinstance(it, Syllable) and self._recording(it.spoken) is None}
+        if missing:
+            names = sorted(missing)
+            _log.warning("pool %s lacks %d syllable(s): %s; spoken by %s instead", self.folder, len(names),
+                         ", ".join(names[:_MAX_NAMED]) + (" ..." if len(names) > _MAX_NAMED else ""),
+                         getattr(self._fallback_voice(), "name", "the fallback voice"))
+
+    def _join(self, items: tuple[Item, ...], rate: float) -> Speech:
+        """The slots of ``items`` (checked), crossfaded, and their pauses."""
         sr = self.sample_rate
-        missing: list[str] = []
         clips: list[np.ndarray | None] = []
         for it in items:
             if isinstance(it, Pause):
@@ -329,14 +365,8 @@ class PoolVoice:
                 continue
             recording = self._recording(it.spoken)
             if recording is None:
-                missing.append(it.spoken)
                 recording = self._from_fallback(it)
             clips.append(fit_syllable(recording, sr, rate))
-        if missing:
-            names = sorted(set(missing))
-            _log.warning("pool %s lacks %d syllable(s): %s; spoken by %s instead", self.folder, len(names),
-                         ", ".join(names[:_MAX_NAMED]) + (" ..." if len(names) > _MAX_NAMED else ""),
-                         getattr(self._fallback_voice(), "name", "the fallback voice"))
         xf = int(CROSSFADE_S * sr)
         total = sum(len(c) if c is not None else int(round(it.seconds / rate * sr))  # type: ignore[union-attr]
                     for c, it in zip(clips, items, strict=True))

@@ -8,16 +8,19 @@ first use), ``"espeak"`` (espeak-ng, 22.05 kHz, fast, robotic) and
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
-from imagetalk.errors import VoiceError
-from imagetalk.speech._util import check_items, check_rate, clauses, silence_speech
-from imagetalk.types import Item, Speech, Syllable
+import numpy as np
 
-__all__ = ["Voice", "VoiceInfo", "VOICE_NAMES", "DEFAULT_VOICE", "get_voice", "list_voices", "speak_clauses"]
+from imagetalk.errors import VoiceError
+from imagetalk.speech._util import Joined, check_items, check_rate, clause_pieces, join_into
+from imagetalk.types import Item, Speech
+
+__all__ = ["Voice", "VoiceInfo", "VOICE_NAMES", "DEFAULT_VOICE", "get_voice", "list_voices", "speak_clauses",
+           "speak_into"]
 
 _log = logging.getLogger(__name__)
 
@@ -175,12 +178,25 @@ def speak_clauses(voice: Voice, items: Sequence[Item], rate: float = 1.0) -> Ite
         return own(items, rate)
     rate = check_rate(rate)
     items = check_items(items)
+    return clause_pieces(voice.speak, items, rate, voice.sample_rate, voice.name)
 
-    def generate() -> Iterator[Speech]:
-        for a, b in clauses(items):
-            if any(isinstance(it, Syllable) for it in items[a:b]):
-                yield voice.speak(items[a:b], rate)
-            else:  # leading pauses: voices refuse a text with nothing to say
-                yield silence_speech(items[a:b], voice.sample_rate, rate, voice.name)
 
-    return generate()
+def speak_into(voice: Voice, items: Sequence[Item], rate: float, write: Callable[[np.ndarray], object]) -> Joined:
+    """Speak with the samples handed to ``write`` clause by clause instead of kept: for texts of any length.
+
+    Only one clause is in memory at a time. Uses the voice's own
+    ``speak_into`` if it has one (espeak and the pool: they count a whole
+    text's spans in samples, and give exactly what their ``speak`` would),
+    else joins :func:`speak_clauses` as :func:`~imagetalk.speech.join_speech`
+    does (exactly the neural voice's ``speak``, which is made that way). Input
+    is checked before anything is written.
+
+    Returns
+    -------
+    Joined
+        The items, their spans and the number of samples written.
+    """
+    own = getattr(voice, "speak_into", None)
+    if callable(own):
+        return own(items, rate, write)
+    return join_into(speak_clauses(voice, items, rate), write)
