@@ -165,11 +165,15 @@ def test_first_clause_comes_in_two_seamless_parts(voice):
     assert len(pieces) == 3  # the first clause in two parts, the second (same text) whole
     head, rest, whole = pieces
     assert 1 <= len(head.items) < 10 and len(head.items) + len(rest.items) == 11
-    assert head.duration_s <= 96 * HOP / SAMPLE_RATE  # within the first vocoder block
+    assert head.duration_s <= 32 * HOP / SAMPLE_RATE  # within the short first vocoder block
     joined = join_speech([head, rest])
-    # the same model call and vocoder blocks: the parts are exactly the unsplit clause
-    assert np.array_equal(joined.audio, whole.audio)
+    # The same model call; only the vocoder's block grid differs (a short first block), and
+    # the context frames make any grid agree with a whole run: same length and spans, and
+    # the audio equal to far below hearing.
+    assert len(joined.audio) == len(whole.audio)
     assert np.allclose(joined.spans_s, whole.spans_s, atol=1e-9, rtol=0)
+    noise = float(np.sum((joined.audio - whole.audio) ** 2))
+    assert 10 * np.log10(float(np.sum(whole.audio**2)) / max(noise, 1e-30)) > 40
     assert round(head.spans_s[-1][1] * SAMPLE_RATE) == len(head.audio) and rest.spans_s[0][0] == 0.0
     # no fade at the seam: the waveform runs on (no step bigger than the clause's usual sample-to-sample steps)
     step = abs(float(rest.audio[0]) - float(head.audio[-1]))
