@@ -33,3 +33,26 @@ def shared_faces() -> Path:
     if not folder.is_dir():
         pytest.skip("../shared/data/faces is not here")
     return folder
+
+
+@pytest.fixture(scope="module")
+def png_bytes(astronaut) -> bytes:
+    """The astronaut photo as PNG bytes, as a browser uploads it."""
+    import cv2
+
+    ok, data = cv2.imencode(".png", cv2.cvtColor(astronaut, cv2.COLOR_RGB2BGR))
+    assert ok
+    return data.tobytes()
+
+
+@pytest.fixture(scope="module")
+def client():
+    """The web app in-process (one per test module, so sessions do not leak between modules)."""
+    pytest.importorskip("fastapi")
+    pytest.importorskip("httpx")
+    from fastapi.testclient import TestClient
+
+    from imagetalk.web.app import create_app
+
+    with TestClient(create_app(max_sessions=4)) as test_client:
+        yield test_client

@@ -31,19 +31,6 @@ TEXT = "你好，今天天氣很好。"
 
 
 @pytest.fixture(scope="module")
-def png_bytes(astronaut) -> bytes:
-    ok, data = cv2.imencode(".png", cv2.cvtColor(astronaut, cv2.COLOR_RGB2BGR))
-    assert ok
-    return data.tobytes()
-
-
-@pytest.fixture(scope="module")
-def client() -> TestClient:
-    with TestClient(create_app(max_sessions=4)) as test_client:
-        yield test_client
-
-
-@pytest.fixture(scope="module")
 def session(client, png_bytes) -> dict:
     response = client.post("/api/face", files={"file": ("whatever.txt", png_bytes, "text/plain")})
     assert response.status_code == 200, response.text
@@ -160,7 +147,8 @@ def test_uploads_are_checked_by_content_and_size(client, png_bytes):
 
 
 def test_sessions_are_apart_expire_and_are_evicted_least_recently_used(png_bytes):
-    with TestClient(create_app(max_sessions=2, idle_s=0.5)) as test_client:
+    # The idle time must outlast an upload and a fit on a busy machine (0.5 s did not, under load).
+    with TestClient(create_app(max_sessions=2, idle_s=4.0)) as test_client:
         ids = [test_client.post("/api/face", files={"file": ("a.png", png_bytes)}).json()["session"] for _ in range(2)]
         assert ids[0] != ids[1]
         test_client.post(f"/api/s/{ids[0]}/mask/box", json={"x": 100, "y": 60, "w": 200, "h": 260, "commit": True})
@@ -170,7 +158,7 @@ def test_sessions_are_apart_expire_and_are_evicted_least_recently_used(png_bytes
         third = test_client.post("/api/face", files={"file": ("a.png", png_bytes)}).json()["session"]
         missing = test_client.get(f"/api/s/{ids[1]}/mask")
         assert missing.status_code == 404 and "choose the image again" in missing.json()["error"]
-        time.sleep(0.6)
+        time.sleep(4.5)
         assert test_client.get(f"/api/s/{third}/mask").status_code == 404
     assert TestClient(create_app()).get("/static/../pyproject.toml").status_code == 404
 

@@ -19,8 +19,6 @@ pytest.importorskip("fastapi")
 httpx = pytest.importorskip("httpx")
 pytest.importorskip("multipart")
 
-import cv2  # noqa: E402
-from fastapi.testclient import TestClient  # noqa: E402
 
 from imagetalk import pipeline  # noqa: E402
 from imagetalk.face.mask import load_talk_mask  # noqa: E402
@@ -32,19 +30,6 @@ from imagetalk.web.streaming import first_change_s  # noqa: E402
 
 MASK = load_talk_mask()
 CLAUSES = "你好，我是孫中山。歡迎來到台灣。"
-
-
-@pytest.fixture(scope="module")
-def png_bytes(astronaut) -> bytes:
-    ok, data = cv2.imencode(".png", cv2.cvtColor(astronaut, cv2.COLOR_RGB2BGR))
-    assert ok
-    return data.tobytes()
-
-
-@pytest.fixture(scope="module")
-def client() -> TestClient:
-    with TestClient(create_app(max_sessions=4)) as test_client:
-        yield test_client
 
 
 @pytest.fixture(scope="module")
