@@ -123,6 +123,11 @@ def read_json(path: str | os.PathLike[str], error: type[ImageTalkError], what: s
         raise error(f"{what} {name!r} does not exist; {missing_fix}") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as failure:
         raise error(f"{what} {name!r} is not valid JSON ({failure}); {invalid_fix}") from None
+    except RecursionError:  # json nests no deeper than the interpreter's recursion limit (found by fuzzing)
+        raise error(f"{what} {name!r} nests arrays or objects too deeply; {invalid_fix}") from None
+    except ValueError as failure:  # an integer of thousands of digits (Python's int limit; found by fuzzing)
+        detail = "a number has too many digits" if "digits" in str(failure) else str(failure)
+        raise error(f"{what} {name!r} cannot be read ({detail}); {invalid_fix}") from None
 
 
 # ----------------------------------------------------------------------------- sound tracks on disk

@@ -614,6 +614,28 @@ def save_fitted_mask(fitted: FittedMask, path: str | os.PathLike[str]) -> None:
         temp.write_text(json.dumps(payload, indent=None, allow_nan=False) + "\n", encoding="utf-8")
 
 
+def _floats(value: object, field: str, name: str, again: str) -> np.ndarray:
+    """A field's numbers as floats; MaskFileError for an integer beyond the float range (JSON allows any)."""
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except OverflowError:
+        raise MaskFileError(f"mask file {name!r} has a number too large to be a coordinate (field {field!r}); "
+                            f"{again}") from None
+
+
+def _folds(vertices: np.ndarray, mask: TalkMask, width: int, height: int) -> bool:
+    """Whether any triangle is folded over (by more than rounding) or has an area that is not finite."""
+    with np.errstate(all="ignore"):  # absurd coordinates overflow here; they count as folds
+        areas = signed_areas(vertices, mask.triangles)
+    return bool(not np.isfinite(areas).all() or (areas < -1e-6 * width * height).any())
+
+
+def _pixels(count: int) -> str:
+    """An image side for a message; a side of hundreds of digits is not printed in full."""
+    digits = str(count)
+    return digits if len(digits) <= 9 else f"{digits[:3]}...({len(digits)} digits)"
+
+
 def load_fitted_mask(path: str | os.PathLike[str], mask: TalkMask, image_size: tuple[int, int]) -> FittedMask:
     """Read a mask written by :func:`save_fitted_mask` and place it on an image of ``image_size``.
 
@@ -643,30 +665,40 @@ def load_fitted_mask(path: str | os.PathLike[str], mask: TalkMask, image_size: t
         more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
         raise MaskFileError(f"mask file {name!r} lacks or mangles the field {field_name!r}: it {problem}{more}; "
                             f"{again}")
-    vertices = np.asarray(raw["vertices"], dtype=np.float64)
+    vertices = _floats(raw["vertices"], "vertices", name, again)
     if vertices.shape != mask.vertices.shape:
         raise MaskFileError(f"mask file {name!r} has {len(vertices)} vertices (field 'vertices'), the Talk Mask "
                             f"has {len(mask.vertices)}; {again}")
-    base = tuple(float(v) for v in raw["base"])
-    size = tuple(float(v) for v in raw["size"])
-    angle = float(raw.get("angle", 0.0))
+    base = tuple(float(v) for v in _floats(raw["base"], "base", name, again))
+    size = tuple(float(v) for v in _floats(raw["size"], "size", name, again))
+    angle = float(_floats(raw.get("angle", 0.0), "angle", name, again))
     if not (np.isfinite(vertices).all() and all(map(math.isfinite, (*base, *size, angle)))):
         raise MaskFileError(f"mask file {name!r} has coordinates that are not finite numbers (field 'vertices', "
                             f"'base', 'size' or 'angle'); {again}")
     width, height = (int(v) for v in image_size)
     saved_width, saved_height = (int(v) for v in raw["image_size"])
     if (saved_width, saved_height) != (width, height):
-        if abs(saved_width / saved_height - width / height) > 0.02 * width / height:
-            raise MaskFileError(f"mask file {name!r} was fitted to a {saved_width}x{saved_height} image, not this "
-                                f"{width}x{height} one (field 'image_size'); {again}")
+        # Aspect ratios more than 2 % apart, in exact integers: a saved side may be too large for a float.
+        if 50 * abs(saved_width * height - width * saved_height) > width * saved_height:
+            raise MaskFileError(f"mask file {name!r} was fitted to a {_pixels(saved_width)}x{_pixels(saved_height)} "
+                                f"image, not this {width}x{height} one (field 'image_size'); {again}")
         # Same picture at another resolution: the mask is stored relative to its own image.
-        vertices = vertices * [width / saved_width, height / saved_height]
-    with np.errstate(all="ignore"):  # absurd coordinates overflow here; they are refused just below
-        areas = signed_areas(vertices, mask.triangles)
-    if not np.isfinite(areas).all() or (areas < -1e-6 * width * height).any():
+        with np.errstate(over="ignore"):  # a coordinate near 1e308 overflows: refused just below
+            vertices = vertices * [width / saved_width, height / saved_height]
+        if not np.isfinite(vertices).all():
+            raise MaskFileError(f"mask file {name!r} has coordinates too large to scale to this {width}x{height} "
+                                f"image (field 'vertices'); {again}")
+    if _folds(vertices, mask, width, height):
         raise MaskFileError(f"mask file {name!r} folds triangles over each other (field 'vertices'); move the "
                             f"crossed vertices back or {again}")
-    vertices = _clamp_face(vertices, mask.roles == "face", (width, height), f"mask file {name!r}")
+    # Moving a face vertex that lies far outside the image to its edge can fold its triangles as well.
+    face = mask.roles == "face"
+    if _folds(np.where(face[:, None], np.clip(vertices, 0.0, [width - 1, height - 1]), vertices), mask, width,
+              height):
+        raise MaskFileError(f"mask file {name!r} has face vertices outside the {width}x{height} image, and moving "
+                            f"them to its edge folds triangles (field 'vertices'); move them into the image or "
+                            f"{again}")
+    vertices = _clamp_face(vertices, face, (width, height), f"mask file {name!r}")
     return FittedMask(vertices_px=vertices, triangles=mask.triangles, image_size_px=(width, height),
                       base_norm=(base[0], base[1]), size_norm=(size[0], size[1]), angle_rad=angle,
                       source="file")

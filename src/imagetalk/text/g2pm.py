@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from importlib import resources
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 __all__ = ["PolyphoneModel", "polyphone_model"]
 
@@ -76,7 +76,7 @@ class PolyphoneModel:
         out: list[list[tuple[str, ...]]] = [[] for _ in runs]
         # The matrices are small: BLAS threads only wait on each other (and badly so on a
         # busy machine), so one thread is several times faster.
-        with threadpool_limits(limits=1, user_api="blas"):
+        with _blas().limit(limits=1, user_api="blas"):
             self._predict_sorted(runs, positions, top, out)
         return out
 
@@ -131,6 +131,12 @@ class PolyphoneModel:
         for r, b in enumerate(rows):
             out[b].append(tuple(self.classes[j] for j in best[r]))
         return out
+
+
+@functools.lru_cache(maxsize=1)
+def _blas() -> ThreadpoolController:
+    """The process's thread pools, found once: finding them scans the loaded libraries (about 1.6 ms)."""
+    return ThreadpoolController()
 
 
 def _gate_order(h: int) -> np.ndarray:
