@@ -169,9 +169,8 @@ def read_run(simplified: str, original: str, use_g2pm: bool = True) -> list[str]
         # override or a context rule; the model decides only the remaining polyphones
         # (more than one reading for the original character), with its best reading
         # that the original character can have.
-        if _PROTECT_RULES:
-            for i in ruled:
-                in_phrase[i] = True
+        for i in ruled:
+            in_phrase[i] = True
         answers = _model_answers(simplified)
         for i in range(n):
             if in_phrase[i] or not answers[i] or len(allowed_readings(original[i])) < 2:
@@ -203,8 +202,6 @@ def _word_readings(word: str) -> tuple[str, ...]:
     return tuple(readings)
 
 
-#: Whether the model leaves characters decided by a context rule alone (hybrid rule).
-_PROTECT_RULES = True
 _SUBJECTS = set("你我他她它们就还也都总必须")
 _DEGREE = set("很太真好更最非挺不这那多")
 _ADVERB_DI = ("认真", "高兴", "努力", "仔细", "热情", "积极", "不断", "快速", "轻轻", "静静", "慢慢", "渐渐",

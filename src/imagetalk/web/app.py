@@ -40,6 +40,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from imagetalk import pipeline
 from imagetalk.errors import ImageTalkError, MaskFileError, SettingsError
 from imagetalk.face.edit import drag_fitted, fitted_box, move_box
+from imagetalk.face.mask import signed_areas
 from imagetalk.types import EmotionSegment, ExpressionPool, MouthKey, Speech, Timeline
 from imagetalk.web.codec import encode_stream, sniff_image, wav_bytes
 from imagetalk.web.sessions import Session, SessionStore, Utterance
@@ -204,9 +205,7 @@ def _whole(text: str, settings: pipeline.Settings) -> Iterator[Speech]:
 
 def _folded(vertices: np.ndarray, triangles: np.ndarray, area: float) -> np.ndarray:
     """Triangles turned over (clockwise on screen, y down), as a mask file loader would refuse them."""
-    a, b, c = (vertices[triangles[:, k]] for k in range(3))
-    cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-    return cross > 1e-6 * area
+    return signed_areas(vertices, triangles) < -1e-6 * area
 
 
 def _read_limited(upload: UploadFile, limit: int, what: str) -> bytes:
@@ -390,6 +389,13 @@ def create_app(max_sessions: int = 8, idle_s: float = 30 * 60) -> FastAPI:
             raise WebError(404, "this face's session has expired or is unknown; choose the image again")
         return session
 
+    def speaking(session_id: str, request: SpeakRequest) -> tuple[Session, pipeline.Settings]:
+        """The session and settings of a request to speak, refused if there is nothing to say."""
+        session = session_of(session_id)
+        if not request.text.strip():
+            raise WebError(400, "type some Chinese text first")
+        return session, _settings(request)
+
     @app.get("/", include_in_schema=False)
     def index():
         return FileResponse(STATIC / "index.html", media_type="text/html")
@@ -428,10 +434,7 @@ def create_app(max_sessions: int = 8, idle_s: float = 30 * 60) -> FastAPI:
     @app.post("/api/s/{session_id}/speak")
     def speak(session_id: str, request: SpeakRequest):
         started = time.perf_counter()
-        session = session_of(session_id)
-        if not request.text.strip():
-            raise WebError(400, "type some Chinese text first")
-        settings = _settings(request)
+        session, settings = speaking(session_id, request)
         with _SPEECH_LOCK:
             raw = pipeline.speak(request.text, settings.voice, settings.rate)
         _SAMPLE_RATES[request.voice] = raw.sample_rate
@@ -453,10 +456,7 @@ def create_app(max_sessions: int = 8, idle_s: float = 30 * 60) -> FastAPI:
     @app.post("/api/s/{session_id}/speak/stream")
     def speak_stream(session_id: str, request: StreamRequest):
         started = time.perf_counter()
-        session = session_of(session_id)
-        if not request.text.strip():
-            raise WebError(400, "type some Chinese text first")
-        settings = _settings(request)
+        session, settings = speaking(session_id, request)
         with session.lock:
             poser = _poser(session, request)
         with _SPEECH_LOCK:  # the text is read, and the voice loaded if need be, before anything is sent
