@@ -17,7 +17,7 @@ from imagetalk.animate.life import (
     perturb,
 )
 from imagetalk.animate.pose import blend_offsets, mouth_weights
-from imagetalk.animate.timing import TimingRules, build_timeline
+from imagetalk.animate.timing import TimingRules, build_timeline, shaping_lead_s
 from imagetalk.animate.visemes import SHAPES, final_shapes, viseme
 from imagetalk.face.mask import load_expressions, load_talk_mask
 from imagetalk.types import EmotionSegment, ExpressionPool, MouthKey, Pause, Syllable, Timeline
@@ -72,6 +72,24 @@ def test_syllable_reaches_f1_at_b_and_fn_at_c():
     rest_before = [k for k in timeline.keys if k.shape == "rest" and 0 < k.time_s < 1.0]
     assert rest_before and rest_before[-1].time_s == pytest.approx(1.0 - 0.2 * 0.5)
     assert mouth_weights(timeline, 1.0) == {"closed": 1.0}
+
+
+@pytest.mark.parametrize(("spans", "rules", "expected"), [
+    ([(0.0, 0.05), (0.05, 0.25)], TimingRules(), 0.0),  # a pause of 50 ms leads: enough for 0.2 x 0.2 s
+    ([(0.0, 0.0), (0.0, 0.5)], TimingRules(), 0.1),  # the sound at once: b x 0.5 s of silence is needed
+    ([(0.0, 0.0), (0.02, 0.32)], TimingRules(start=0.3, end=0.6), 0.07),
+])
+def test_the_lead_is_what_the_first_syllable_needs(spans, rules, expected):
+    items = [Pause("，", 0.05), syllable("媽", "ma1", "m", "a")]
+    assert shaping_lead_s(items, spans, rules) == pytest.approx(expected)
+    # Padded by exactly that, the mouth leaves rest at time 0: no earlier, and no dead time before it.
+    lead = shaping_lead_s(items, spans, rules)
+    shifted = [(a + lead, b + lead) for a, b in spans]
+    timeline = build_timeline(items, shifted, [(), ("closed", "open")], shifted[-1][1] + 0.3, rules)
+    opening = [k for k in timeline.keys if k.shape == "rest" and k.time_s < shifted[1][0]][-1]
+    assert opening.time_s == pytest.approx(shifted[1][0] - rules.start * (spans[1][1] - spans[1][0]))
+    assert opening.time_s >= -1e-12 and (expected == 0.0 or opening.time_s == pytest.approx(0.0))
+    assert shaping_lead_s([Pause("。", 0.2)], [(0.0, 0.2)], rules) == 0.0
 
 
 def test_three_shapes_are_evenly_divided_between_b_and_c():

@@ -13,7 +13,14 @@ import pytest
 
 from imagetalk.errors import SettingsError, TextInputError
 from imagetalk.speech import join_speech, speak_clauses, toned_syllables
-from imagetalk.speech.neural import HOP, SAMPLE_RATE, NeuralVoice, _remove_training_dropout, ensure_neural_weights
+from imagetalk.speech.neural import (
+    _HEAD,
+    HOP,
+    SAMPLE_RATE,
+    NeuralVoice,
+    _remove_training_dropout,
+    ensure_neural_weights,
+)
 from imagetalk.speech.pinyin import _split, baker_phones
 from imagetalk.types import Pause, Speech, Syllable
 
@@ -165,7 +172,7 @@ def test_first_clause_comes_in_two_seamless_parts(voice):
     assert len(pieces) == 3  # the first clause in two parts, the second (same text) whole
     head, rest, whole = pieces
     assert 1 <= len(head.items) < 10 and len(head.items) + len(rest.items) == 11
-    assert head.duration_s <= 32 * HOP / SAMPLE_RATE  # within the short first vocoder block
+    assert head.duration_s <= _HEAD * HOP / SAMPLE_RATE  # within the short first vocoder block
     joined = join_speech([head, rest])
     # The same model call; only the vocoder's block grid differs (a short first block), and
     # the context frames make any grid agree with a whole run: same length and spans, and

@@ -87,7 +87,9 @@ def test_parts_add_up_to_exactly_the_whole_utterance(client, sid, settings):
     assert len({m["utt"] for m in messages}) == 1
     # The sound: back to back, the lead silence first and the tail last, each part the voice's own piece.
     rate = voiced[0].sample_rate
-    lead, tail = round(LEAD_S * rate), round(TAIL_S * rate)
+    # The lead: what the first syllable's mouth needs before its sound (espeak varies by a few ms).
+    assert 0.0 < messages[0]["lead_s"] == pytest.approx(pipeline.lead_for(voiced[0], most_s=LEAD_S), abs=0.01)
+    lead, tail = round(messages[0]["lead_s"] * rate), round(TAIL_S * rate)
     position = 0
     pieces = []
     for message in messages:
@@ -135,7 +137,7 @@ def test_streamed_utterance_downloads_and_whole_mode_sends_one_part(client, sid)
     session = client.app.state.sessions.get(sid)
     kept = session.utterances[whole[0]["utt"]]
     raw = pipeline.speak(CLAUSES, "espeak")
-    assert len(kept.speech.audio) == pytest.approx(len(pipeline.pad_speech(raw, LEAD_S, TAIL_S).audio),
+    assert len(kept.speech.audio) == pytest.approx(len(pipeline.pad_speech(raw, pipeline.lead_for(raw), TAIL_S).audio),
                                                    abs=0.02 * raw.sample_rate)  # espeak varies a little
     assert len(kept.speech.items) == len(raw.items)
     assert np.array_equal(_assemble(lines), _whole_frames(session, kept.speech, kept.timeline))

@@ -34,7 +34,7 @@ from imagetalk.animate.life import (
     perturb,
 )
 from imagetalk.animate.pose import blend_offsets, mouth_weights
-from imagetalk.animate.timing import TimingRules, build_timeline
+from imagetalk.animate.timing import TimingRules, build_timeline, shaping_lead_s
 from imagetalk.animate.visemes import SHAPES, viseme
 from imagetalk.errors import FaceNotFoundError, ImageInputError, SettingsError, TimelineFileError, VoiceError
 from imagetalk.face.landmarks import find_faces
@@ -70,7 +70,7 @@ from imagetalk.types import (
 __all__ = [
     "Settings", "TimingRules", "LifeSettings", "Face", "Video", "EMOTIONS",
     "read_face", "fit_face", "load_talk_mask", "expression_pool",
-    "speak", "speak_stream", "pad_speech", "speak_padded", "animate", "idle_timeline",
+    "speak", "speak_stream", "pad_speech", "lead_for", "speak_padded", "animate", "idle_timeline",
     "Poser", "pose_at", "renderer", "say", "video_of", "replay", "load_timeline",
     "write_exports", "items_json", "reading_line", "save_mask", "save_preview",
 ]
@@ -291,6 +291,17 @@ def pad_speech(speech: Speech, lead_s: float = 0.25, tail_s: float = 0.35) -> Sp
                             np.zeros(tail, np.float32)])
     return Speech(audio, speech.sample_rate, speech.items, _shifted(speech.spans_s, lead / speech.sample_rate),
                   speech.voice)
+
+
+def lead_for(speech: Speech, settings: Settings = Settings(), most_s: float = 0.1) -> float:
+    """The shortest lead silence that lets the mouth shape the first syllable before its sound.
+
+    For playback that should start at once (the web page, the live window):
+    ``pad_speech(speech, lead_for(speech, settings))`` delays the first sound
+    only as long as the mouth needs to move from rest into the first shape
+    (paper §4.1, rule 1), at most ``most_s``.
+    """
+    return min(most_s, shaping_lead_s(speech.items, speech.spans_s, settings.timing))
 
 
 def _shifted(spans: tuple[tuple[float, float], ...], shift_s: float) -> tuple[tuple[float, float], ...]:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from imagetalk.types import MouthKey, Pause, Syllable, TimedSyllable, Timeline
 
-__all__ = ["TimingRules", "COARTICULATION_METHODS", "build_timeline"]
+__all__ = ["TimingRules", "COARTICULATION_METHODS", "build_timeline", "shaping_lead_s"]
 
 #: (a) ``neutral``: contract toward a semi-neutral face after c;
 #: (b) ``continuous``: morph straight from Fn into the next syllable's F1.
@@ -61,6 +61,27 @@ def _syllable_keys(shapes: Sequence[str], onset_s: float, length_s: float,
         return [MouthKey(b, shapes[0]), MouthKey(c, shapes[0])]
     step = (c - b) / (len(shapes) - 1)
     return [MouthKey(b + i * step, shape) for i, shape in enumerate(shapes)]
+
+
+def shaping_lead_s(items: Sequence[Syllable | Pause], spans_s: Sequence[tuple[float, float]],
+                   rules: TimingRules = TimingRules()) -> float:
+    """Silence the audio needs before it, for the mouth to start its first syllable from rest.
+
+    The first syllable's mouth starts moving at a, ``b`` of its length before
+    its onset (rule 1). When the onset comes sooner than that after the start
+    of the audio, the mouth would have to begin before time 0, so that much
+    silence must lead it; more only delays the sound.
+
+    Returns
+    -------
+    float
+        Seconds, 0.0 when the audio already starts with enough silence or holds
+        no syllable.
+    """
+    for item, (start, end) in zip(items, spans_s, strict=True):
+        if isinstance(item, Syllable):
+            return max(0.0, rules.start * max(end - start, 1e-3) - start)
+    return 0.0
 
 
 def build_timeline(items: Sequence[Syllable | Pause], spans_s: Sequence[tuple[float, float]],

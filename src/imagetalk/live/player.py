@@ -54,7 +54,8 @@ from imagetalk.types import EmotionSegment, MouthKey, Speech, Timeline
 
 __all__ = ["LivePlayer", "LiveStats", "play", "split_inputs", "find_cjk_font", "LEAD_S"]
 
-#: Silence before an utterance's sound, so the mouth takes its shape before the first sound (paper §4.1 rule 1).
+#: The longest silence before an utterance's sound: as much as the mouth needs to take the first syllable's
+#: shape before its sound (paper §4.1 rule 1; ``pipeline.lead_for``), no more.
 LEAD_S = 0.1
 #: The idle timeline is made this much longer whenever fewer than ``_IDLE_MARGIN_S`` seconds remain.
 _IDLE_CHUNK_S = 120.0
@@ -268,7 +269,8 @@ class _Speaker:
     def _make(self, request: int, text: str, entered_s: float) -> None:
         try:
             for index, speech in enumerate(self.stream(text, self.voice, self.rate)):
-                padded = pipeline.pad_speech(speech, LEAD_S if index == 0 else 0.0, 0.0)
+                lead = pipeline.lead_for(speech, self.settings, LEAD_S) if index == 0 else 0.0
+                padded = pipeline.pad_speech(speech, lead, 0.0)
                 timeline = pipeline.animate(padded, self.settings, self.seed)
                 samples = to_samples(padded.audio, padded.sample_rate, self.out.rate, self.out.channels)
                 self.ready.put(_Piece(request, index == 0, padded, timeline, samples, entered_s))

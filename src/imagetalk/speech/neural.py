@@ -29,10 +29,12 @@ How the voice works, and why:
 * Long clauses are cut at word boundaries into pieces of at most
   ``_MAX_SYLLABLES`` syllables, which bounds memory and the time to first audio.
 * **First audio sooner.** The stream's first voiced piece starts with a short
-  vocoder block (``_HEAD`` frames, 0.4 s, on a second interpreter of that
-  shape) and is yielded in two parts: the syllables that end within that
+  vocoder block (``_HEAD`` frames, the first 0.3 s of sound, on a second
+  interpreter of that shape) and is yielded in two parts: the syllables that end within that
   block, as soon as it is made, then the rest, from the same model call and
-  blocks (so the parts join to exactly the unsplit audio).
+  blocks (so the parts join to exactly the unsplit audio). Every piece is
+  vocoded from its first sound on: the leading silence, cut off anyway, is
+  not made.
 """
 
 from __future__ import annotations
@@ -77,7 +79,7 @@ HOP = 300  # samples per mel frame
 _MAX_SYLLABLES = 40  # per model call: bounds memory and latency
 _BLOCK = 96  # vocoder frames per run (1.2 s of audio) ...
 _CONTEXT = 16  # ... plus this many frames of context each side (see _Engine.vocode)
-_HEAD = 32  # frames of a stream's first block (0.4 s): half the vocoder's time to the first sound
+_HEAD = 24  # frames of a stream's first block (0.3 s of speech): the vocoder's time to the first sound
 _TAIL_DB = -40.0  # the closing sil is kept until the voice falls this far below its loudest frame
 
 
@@ -307,7 +309,8 @@ class _Engine:
             self.vocoder.resize_tensor_input(self._voc_in, (1, size, channels))
             self.vocoder.allocate_tensors()
 
-    def vocode(self, mel: np.ndarray, start: int = 0, blocks: int | None = None, head: bool = False) -> np.ndarray:
+    def vocode(self, mel: np.ndarray, start: int = 0, blocks: int | None = None, head: bool = False,
+               origin: int = 0) -> np.ndarray:
         """Mel (1, T, 80) to 300 samples a frame, in fixed-size blocks.
 
         The vocoder runs on blocks of ``_BLOCK`` frames with ``_CONTEXT`` frames
@@ -319,7 +322,12 @@ class _Engine:
 
         With ``head`` the first block is only ``_HEAD`` frames, on a second
         interpreter of that fixed shape: a stream's first sound is ready in
-        about 60 % of the time of a full block (75 against 129 ms measured).
+        less than half the time of a full block (41 against 90 ms measured).
+
+        The blocks start at frame ``origin`` (the frames before it are the
+        leading silence, which is cut off anyway: up to 0.2 s that the vocoder
+        need not make); the audio returned starts there too. The frames
+        before ``origin`` still serve as the first block's left context.
 
         ``start`` and ``blocks`` make only part of it: the blocks from block
         number ``start``, at most ``blocks`` of them (all if None). The blocks
@@ -328,7 +336,7 @@ class _Engine:
         """
         frames = mel.shape[1]
         self._vocoder_shape(mel.shape[2])
-        edges = block_edges(frames, head)
+        edges = block_edges(frames, head, origin)
         stop = len(edges) - 1 if blocks is None else min(len(edges) - 1, start + blocks)
         out = np.empty(max(0, edges[stop] - edges[start]) * HOP, np.float32)
         for k in range(start, stop):
@@ -349,11 +357,11 @@ class _Engine:
         return out
 
 
-def block_edges(frames: int, head: bool = False) -> list[int]:
-    """Frame edges of the vocoder's blocks for ``frames`` frames (0 first, ``frames`` last)."""
-    edges = [0]
-    if head and frames > 0:
-        edges.append(min(frames, _HEAD))
+def block_edges(frames: int, head: bool = False, origin: int = 0) -> list[int]:
+    """Frame edges of the vocoder's blocks for ``frames`` frames (``origin`` first, ``frames`` last)."""
+    edges = [min(max(0, origin), frames)]
+    if head and frames > edges[0]:
+        edges.append(min(frames, edges[0] + _HEAD))
     while edges[-1] < frames:
         edges.append(min(frames, edges[-1] + _BLOCK))
     return edges
@@ -544,7 +552,9 @@ class NeuralVoice:
         starts = np.array([edges[np.nonzero(owner_arr == k)[0][0]] for k in range(n)], np.int64)
         ends = np.array([edges[np.nonzero(owner_arr == k)[0][-1] + 1] for k in range(n)], np.int64)
         cut = n  # syllables in the first part
-        edges = block_edges(frames, head=split)  # a stream's first piece starts with the short head block
+        origin = int(starts[0])  # the vocoder starts at the first sound: the leading sil is cut off anyway
+        # A stream's first piece starts with the short head block.
+        edges = block_edges(frames, head=split, origin=origin)
         if split and n > 1:
             within = np.nonzero(ends[:-1] <= edges[1])[0]  # boundaries covered by the first block
             cut = int(within[-1]) + 1 if len(within) else 1
@@ -552,23 +562,25 @@ class NeuralVoice:
             if blocks >= len(edges) - 1:  # no block saved
                 cut = n
         sr = float(SAMPLE_RATE)
-        lo = int(starts[0]) * HOP
+        starts, ends = starts - origin, ends - origin  # in frames from the origin, as the audio
+        lo = 0
         if cut < n:
             with _ENGINE_LOCK:
-                head = _Engine.get().vocode(mel, 0, blocks, head=True)
+                head = _Engine.get().vocode(mel, 0, blocks, head=True, origin=origin)
             mid = int(ends[cut - 1]) * HOP
-            piece = fade(head[lo:mid].copy(), SAMPLE_RATE, 0.002, end=False)
+            piece = fade(head[:mid].copy(), SAMPLE_RATE, 0.002, end=False)
             yield Speech(piece, SAMPLE_RATE, tuple(syllables[:cut]),
-                         tuple((float(s * HOP - lo) / sr, float(e * HOP - lo) / sr)
+                         tuple((float(s * HOP) / sr, float(e * HOP) / sr)
                                for s, e in zip(starts[:cut], ends[:cut], strict=True)), self.name)
             with _ENGINE_LOCK:
-                audio = np.concatenate([head, _Engine.get().vocode(mel, blocks, head=True)])
+                audio = np.concatenate([head, _Engine.get().vocode(mel, blocks, head=True, origin=origin)])
             lo = mid
         else:
             with _ENGINE_LOCK:
-                audio = _Engine.get().vocode(mel, head=split)
-        if len(audio) != HOP * frames:
-            raise VoiceError(f"the neural voice gave {len(audio)} samples for {frames} frames; use --voice espeak")
+                audio = _Engine.get().vocode(mel, head=split, origin=origin)
+        if len(audio) != HOP * (frames - origin):
+            raise VoiceError(f"the neural voice gave {len(audio)} samples for {frames - origin} frames; "
+                             "use --voice espeak")
         starts, ends = starts[cut if cut < n else 0 :] * HOP, ends[cut if cut < n else 0 :] * HOP
         hi = int(ends[-1]) + _voiced_tail(audio, int(ends[-1]), int(durations[-2]))  # [-2] is the closing sil
         ends[-1] = hi

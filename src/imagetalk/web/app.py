@@ -53,8 +53,9 @@ MAX_IMAGE_SIDE = 8000
 MAX_TEXT_CHARS = 2000
 MAX_MASK_BYTES = 2 * 1024 * 1024
 IDLE_S = 10.0
-#: Silence before the first sound: time for the mouth to take its shape (paper §4.1, rule 1), kept short
-#: because it adds to the wait for the first sound (the live player uses the same).
+#: The longest silence before the first sound. The lead is only the time the mouth needs to move from rest
+#: into the first syllable's shape (paper §4.1, rule 1; ``pipeline.lead_for``), because every millisecond
+#: of it adds to the wait for the first sound (the live player does the same).
 LEAD_S = 0.1
 #: Silence after the last sound, time for the mouth to close (``pad_speech``'s default).
 TAIL_S = 0.35
@@ -439,7 +440,7 @@ def create_app(max_sessions: int = 8, idle_s: float = 30 * 60) -> FastAPI:
             raw = pipeline.speak(request.text, settings.voice, settings.rate)
         _SAMPLE_RATES[request.voice] = raw.sample_rate
         voiced = time.perf_counter()
-        speech = pipeline.pad_speech(raw, LEAD_S, TAIL_S)
+        speech = pipeline.pad_speech(raw, pipeline.lead_for(raw, settings, LEAD_S), TAIL_S)
         timeline = pipeline.animate(speech, settings, secrets.randbelow(2**31))
         with session.lock:
             stream = _stream(session, _poser(session, request), speech, timeline)

@@ -2,9 +2,10 @@
 
 The voice speaks clause by clause (:func:`imagetalk.pipeline.speak_stream`). Each part is sent as soon as
 it exists: its audio, and the vertex stream of the frames it adds. The parts are pieces of **one**
-utterance on one clock: the first part starts with the lead silence, each part's audio starts at the
-sample where the previous one ended, and a short silent tail closes the utterance, exactly as
-``pad_speech(speech, LEAD_S)`` pads a whole sentence.
+utterance on one clock: the first part starts with the lead silence (as long as the mouth needs to shape
+the first syllable, :func:`imagetalk.pipeline.lead_for`), each part's audio starts at the sample where the
+previous one ended, and a short silent tail closes the utterance, exactly as ``pad_speech(speech, lead_s)``
+pads a whole sentence.
 
 Every pose comes from :func:`imagetalk.pipeline.animate` of *all* the speech made so far (so blinks, the
 head curve and the emotion of each sentence belong to the whole utterance, not to a part). A new part
@@ -117,8 +118,11 @@ class StreamedUtterance:
         Timing, life and emotions of the utterance.
     seed : int
         Seed of blinks, head motion and perturbation (one for the whole utterance).
-    lead_s, tail_s : float
-        Silence before the first part and after the last.
+    lead_s : float
+        The longest silence before the first part: the lead is what the first syllable needs
+        (:func:`imagetalk.pipeline.lead_for`), at most this.
+    tail_s : float
+        Silence after the last part.
     voice_lock : threading.Lock
         Held while the voice makes each part (the voices are not thread-safe).
     started : float
@@ -130,6 +134,8 @@ class StreamedUtterance:
     ----------
     speech, timeline : Speech, Timeline
         The whole utterance, once the last message has been made; ``None`` until then.
+    lead_s : float
+        The lead silence, once the first part has been made.
     """
 
     def __init__(self, parts: Iterator[Speech], poser: pipeline.Poser, settings: pipeline.Settings, seed: int,
@@ -139,7 +145,8 @@ class StreamedUtterance:
         self._poser = poser
         self._settings = settings
         self._seed = seed
-        self._lead_s, self._tail_s = lead_s, tail_s
+        self._most_lead_s, self._tail_s = lead_s, tail_s
+        self.lead_s = lead_s
         self._lock = voice_lock
         self._started = started
         self._on_part = on_part
@@ -181,6 +188,7 @@ class StreamedUtterance:
         piece = self._next_piece()
         if piece is None:
             raise VoiceError("the voice made no sound for this text; type other text or choose the other voice")
+        self.lead_s = pipeline.lead_for(piece, self._settings, self._most_lead_s)
         return self._message([piece], final=False, first_frames=math.ceil(_FIRST_FRAMES_S * self._settings.fps))
 
     def rest(self) -> Iterator[dict[str, Any]]:
@@ -219,14 +227,14 @@ class StreamedUtterance:
     def _padded(self, final: bool) -> Speech:
         """All the speech so far, padded as ``pad_speech`` pads it; audio only when it is the whole."""
         rate = self._raw[0].sample_rate
-        lead = round(self._lead_s * rate)
+        lead = round(self.lead_s * rate)
         tail = round(self._tail_s * rate) if final else 0
         spans = tuple((start + lead / rate, end + lead / rate) for start, end in self._spans)
         count = lead + self._raw_samples + tail
         if final:
             joined = Speech(np.concatenate([np.asarray(p.audio, np.float32) for p in self._raw]), rate,
                             self._items, self._spans, self._raw[0].voice)
-            speech = pipeline.pad_speech(joined, self._lead_s, self._tail_s)
+            speech = pipeline.pad_speech(joined, self.lead_s, self._tail_s)
             assert len(speech.audio) == count and speech.spans_s == spans
             return speech
         # animate() reads the length of the audio, never its samples: a zero-stride stand-in costs nothing.
@@ -259,7 +267,7 @@ class StreamedUtterance:
         stream = self._encode(video.pose_at, start_frame, sent_frames)
         pieces = [np.asarray(piece.audio, np.float32) for piece in batch]
         if first:
-            pieces.insert(0, np.zeros(round(self._lead_s * rate), np.float32))
+            pieces.insert(0, np.zeros(round(self.lead_s * rate), np.float32))
         if final:
             pieces.append(np.zeros(round(self._tail_s * rate), np.float32))
         audio = np.concatenate(pieces) if pieces else np.zeros(0, np.float32)
@@ -273,7 +281,7 @@ class StreamedUtterance:
             "type": "part", "index": self._messages, "last": final, "sample_rate": rate,
             "start_sample": start_sample, "samples": len(audio), "audio": wav_bytes(audio, rate),
             "from_frame": start_frame, "frames": sent_frames, "fps": fps, "stream": stream,
-            "voice": speech.voice, "server_ms": round((now - self._started) * 1000, 1),
+            "voice": speech.voice, "lead_s": self.lead_s, "server_ms": round((now - self._started) * 1000, 1),
             "voice_ms": round(self._voice_ms, 1)}
         self._messages += 1
         if final:

@@ -509,6 +509,7 @@
     if (message.type !== "part") return;
     const arrived = Math.round(performance.now() - u.started);
     if (message.stream) placeFrames(u, await decodeStream(message.stream), message.from_frame);
+    if (message.index === 0) u.marks.decoded = Math.round(performance.now() - u.started);
     const pcm = wavSamples(fromBase64(message.audio));
     if (!u.active) return;
     schedulePart(u, message, pcm);
@@ -534,6 +535,7 @@
     let text = "";
     for (;;) {
       const { value, done } = await reader.read();
+      if (value && state.utt && state.utt.marks.chunk === undefined) state.utt.marks.chunk = Math.round(performance.now() - state.utt.started);
       if (value) text += decoder.decode(value, { stream: true });
       for (let nl = text.indexOf("\n"); nl >= 0; nl = text.indexOf("\n")) {
         const line = text.slice(0, nl);
