@@ -1,23 +1,24 @@
 """Benchmark the web app's latency from pressing Speak to the first sound and motion (a 10-syllable sentence).
 
-Starts ``imagetalk serve`` in this process (uvicorn on 127.0.0.1, a free port), uploads the astronaut
-photo and loads both voices. Then:
+Starts ``imagetalk serve`` in its own process, as a user runs it (127.0.0.1, a free port), waits until it
+has loaded both voices, and uploads the astronaut photo. Then:
 
 * **Server**, over HTTP with httpx: ``GET /api/ping`` (the floor: HTTP and the framework); the old
   whole-sentence ``POST /speak`` (its answer holds everything the page needs, so its time is the time to
   the first part); and the streamed ``POST /speak/stream``, timed to its first line (the first part's WAV
   and frames) and to its last. For the neural voice and espeak.
 * **Browser**, headless Chromium through Playwright (skipped without them): the page as a user has it,
-  Speak clicked, the sentence streamed, or made whole first (the page's ``whole`` switch: one part holding
-  the whole sentence, through the same player). Times from the click, measured in the page: the first
-  part's arrival (and, on the server's clock, when it was made); its sound scheduled; the first audio
-  sample reaching the output (the Web Audio clock, output latency included); the first frame drawn from
-  the utterance's stream; the first frame drawn with the lips moved (more than 0.5 px from where they were
-  at the click). Blink, head motion, jitter and the mesh overlay are off, so that only speech moves the
-  mouth; then, in separate runs, the mouth region of the canvas itself is read back every frame to check
-  the last figure. While the first part is on its way the page draws no new frame (the CPU goes to the
-  voice); a third path, interleaved too, keeps drawing, to show what that is worth. The first sample is the start of the 0.1 s lead silence: the voice is heard 0.1 s
-  later, by design (the mouth takes its shape before the sound, paper §4.1).
+  Speak clicked. Three paths, interleaved: the text pasted and Speak pressed at once (nothing made in
+  advance: the page's ``prepare`` switch off); the whole sentence made first (the page's ``whole`` switch:
+  one part holding the whole sentence, through the same player); and the text typed, Speak pressed after a
+  pause (the page has had the server make the first part when the typing paused, as it does for a user).
+  Times from the click, measured in the page: the first part's arrival (and, on the server's clock, when
+  it was made); its sound scheduled; the first audio sample reaching the output (the Web Audio clock,
+  output latency included); the first syllable's sound reaching the output (that sample plus the lead
+  silence: the **first sound**); the first frame drawn from the utterance's stream; the first frame drawn
+  with the lips moved more than 0.5 px from where they were at the click (the **first motion**). Blink,
+  head motion, jitter and the mesh overlay are off, so that only speech moves the mouth; then, in separate
+  runs, the mouth region of the canvas itself is read back every frame to check the last figure.
 
 Each figure is the median (and 90th percentile) of the runs; the whole-sentence path runs in the same
 session, interleaved with the streamed one, and the table shows the ratio.
@@ -32,16 +33,14 @@ import json
 import shutil
 import socket
 import statistics
+import subprocess
+import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
 import cv2
 import httpx
-import uvicorn
-
-from imagetalk.web.app import create_app, warm_up
 
 SENTENCE = "我們明天一起去公園玩"  # 10 syllables
 CHROMIUM = "/usr/bin/chromium"
@@ -152,9 +151,14 @@ def _server(client: httpx.Client, sid: str, runs: int) -> None:
     print()
 
 
-def _speak(page, whole: bool, draw: bool = False, watch: bool = False) -> dict:
+def _speak(page, whole: bool, prepared: bool = False, watch: bool = False) -> dict:
     page.evaluate(f"() => {{ window.imagetalk.whole = {str(whole).lower()}; "
-                  f"window.imagetalk.drawWhileWaiting = {str(draw).lower()}; }}")
+                  f"window.imagetalk.prepare = {str(prepared).lower()}; }}")
+    if prepared:  # typed a while ago: the page has had the first part made (it does so when typing pauses)
+        page.dispatch_event("#text", "input")  # what typing does
+        page.wait_for_function("() => { const s = window.imagetalk; return s.prepared !== null && "
+                               "s.prepared === s.preparedKey; }", timeout=30000)
+        time.sleep(0.2)
     page.click("#speak")
     page.wait_for_function("() => { const u = window.imagetalk.utt; return u.done && u.playing && !u.active && "
                            f"u.marks.mouth !== undefined{' && window.watch.changed !== null' if watch else ''}; }}",
@@ -173,8 +177,8 @@ def _browser(url: str, png: bytes, runs: int) -> None:
     if not Path(CHROMIUM).exists() and not shutil.which("chromium"):
         print("Browser: skipped (no Chromium)")
         return
-    keys = ("server", "firstPart", "scheduled", "audio", "motion", "mouth")
-    modes = {"streamed": (False, False), "whole sentence": (True, False), "drawing": (False, True)}
+    keys = ("server", "firstPart", "scheduled", "audio", "sound", "motion", "mouth")
+    modes = {"streamed": (False, False), "whole sentence": (True, False), "typed": (False, True)}
     results: dict[str, dict[str, list[float]]] = {mode: {key: [] for key in keys} for mode in modes}
     check: list[tuple[float, float]] = []
     with tempfile.TemporaryDirectory() as folder, sync_playwright() as playwright:
@@ -194,8 +198,8 @@ def _browser(url: str, png: bytes, runs: int) -> None:
         time.sleep(1.0)  # the new, still, idle stream
         page.fill("#text", SENTENCE)
         for index in range(runs + 1):
-            for mode, (whole, draw) in modes.items():
-                marks = _speak(page, whole, draw)
+            for mode, (whole, prepared) in modes.items():
+                marks = _speak(page, whole, prepared)
                 if index:  # the first round warms up
                     for key in keys:
                         results[mode][key].append(marks[key])
@@ -209,22 +213,43 @@ def _browser(url: str, png: bytes, runs: int) -> None:
              "firstPart": "click to the first part in the page",
              "scheduled": "click to the first part's sound scheduled",
              "audio": "click to the first audio sample played (output latency included)",
+             "sound": "click to the first syllable's sound played (**first sound**)",
              "motion": "click to the first frame of the utterance drawn",
-             "mouth": "click to the lips drawn moving"}
+             "mouth": "click to the lips drawn moving (**first motion**)"}
     print(f"Browser (headless Chromium, software WebGL), neural voice, {runs} runs each, interleaved")
     print()
-    print("| from Speak | streamed: median | p90 | whole sentence: median | p90 | whole / streamed | "
-          "streamed, drawing while waiting: median |")
+    print("| from Speak | pasted, Speak at once: median | p90 | whole sentence first: median | whole / streamed | "
+          "typed, Speak after a pause: median | p90 |")
     print("|---|---|---|---|---|---|---|")
     for key in keys:
-        new, old, drawing = (results[mode][key] for mode in modes)
+        new, old, typed = (results[mode][key] for mode in modes)
         print(f"| {names[key]} | {statistics.median(new):.0f} ms | {_percentile(new, 0.9):.0f} ms | "
-              f"{statistics.median(old):.0f} ms | {_percentile(old, 0.9):.0f} ms | "
-              f"{statistics.median(old) / statistics.median(new):.2f} | {statistics.median(drawing):.0f} ms |")
+              f"{statistics.median(old):.0f} ms | {statistics.median(old) / statistics.median(new):.2f} | "
+              f"{statistics.median(typed):.0f} ms | {_percentile(typed, 0.9):.0f} ms |")
     canvas = [c for c, _ in check]
     print(f"\nCanvas check, streamed, {len(check)} runs reading the mouth region back every frame: pixels changed "
           f"after {statistics.median(canvas):.0f} ms (median; the page's own mark in the same runs: "
           f"{statistics.median(m for _, m in check):.0f} ms)")
+
+
+def _start_server(port: int) -> subprocess.Popen:
+    """``imagetalk serve`` in its own process, as a user runs it; returns once both voices are loaded."""
+    command = shutil.which("imagetalk")
+    argv = [command] if command else [sys.executable, "-c", "import sys; from imagetalk.cli import main; sys.exit(main())"]
+    server = subprocess.Popen([*argv, "serve", "--port", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline:
+        if server.poll() is not None:
+            raise SystemExit(f"imagetalk serve stopped with code {server.returncode}")
+        try:
+            info = httpx.get(f"http://127.0.0.1:{port}/api/info", timeout=2).json()
+            if {"neural", "espeak"} <= set(info.get("sample_rates", {})):  # warmed up (serve loads both)
+                return server
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.2)
+    server.terminate()
+    raise SystemExit("imagetalk serve did not load its voices within 300 s")
 
 
 def main() -> None:
@@ -238,21 +263,18 @@ def main() -> None:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
-    server = uvicorn.Server(uvicorn.Config(create_app(), host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    while not server.started:
-        time.sleep(0.05)
-    warm_up()
-    ok, png = cv2.imencode(".png", cv2.cvtColor(data.astronaut(), cv2.COLOR_RGB2BGR))
-    base = f"http://127.0.0.1:{port}"
-    with httpx.Client(base_url=base, timeout=60) as client:
-        sid = client.post("/api/face", files={"file": ("astronaut.png", png.tobytes())}).json()["session"]
-        _server(client, sid, args.runs)
-    if not args.no_browser:
-        _browser(base, png.tobytes(), args.browser_runs)
-    server.should_exit = True
-    thread.join(5)
+    server = _start_server(port)
+    try:
+        ok, png = cv2.imencode(".png", cv2.cvtColor(data.astronaut(), cv2.COLOR_RGB2BGR))
+        base = f"http://127.0.0.1:{port}"
+        with httpx.Client(base_url=base, timeout=60) as client:
+            sid = client.post("/api/face", files={"file": ("astronaut.png", png.tobytes())}).json()["session"]
+            _server(client, sid, args.runs)
+        if not args.no_browser:
+            _browser(base, png.tobytes(), args.browser_runs)
+    finally:
+        server.terminate()
+        server.wait(10)
 
 
 if __name__ == "__main__":

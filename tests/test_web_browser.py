@@ -149,7 +149,7 @@ def test_the_face_talks_with_sound_and_its_mouth_moves(page):
     frames = page.evaluate("() => window.imagetalk.utt.stream.frames")
     assert frames == math.ceil(utt["duration"] * 30 - 1e-9), "the vertex stream covers the whole sound"
     status = page.text_content("#status")
-    assert "first sound and motion after" in status and f"in {len(segments)} parts" in status
+    assert "first sound after" in status and "the lips moving after" in status and f"in {len(segments)} parts" in status
 
 
 @pytest.fixture()
@@ -213,7 +213,7 @@ def test_with_the_neural_voice_the_sound_starts_before_the_whole_sentence_exists
     marks = result["marks"]
     assert marks["firstPart"] <= marks["audio"] < marks["lastPart"], marks
     assert marks["audio"] <= marks["motion"] + 20, "motion starts with the sound (to within a frame)"
-    assert "first sound and motion after" in page.text_content("#status")
+    assert "first sound after" in page.text_content("#status")
 
 
 def test_bad_input_shows_a_readable_message(page, tmp_path):

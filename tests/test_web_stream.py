@@ -246,3 +246,59 @@ def test_the_first_part_arrives_long_before_the_whole_sentence(live_server, png_
     first = statistics.median(f for f, _, _ in streamed)
     assert first < 0.6 * statistics.median(end for _, end, _ in streamed), streamed
     assert first < 0.6 * statistics.median(f for f, _, _ in whole), (streamed, whole)
+
+
+# ----------------------------------------------------------------------------- prepared while typing
+
+
+def test_a_prepared_first_part_is_used_once_and_the_utterance_is_still_whole(client, sid):
+    body = {"text": CLAUSES, "voice": "espeak", "jitter": 0.5}
+    assert client.post(f"/api/s/{sid}/speak/prepare", json=body).status_code == 204
+    lines = _lines(client.post(f"/api/s/{sid}/speak/stream", json=body))
+    assert lines[0].get("prepared") is True and lines[0]["server_ms"] < 50
+    messages = _parts(lines)
+    assert messages[-1]["last"] and sum(m["samples"] for m in messages) == messages[-1]["start_sample"] + \
+        messages[-1]["samples"]
+    session = client.app.state.sessions.get(sid)
+    kept = session.utterances[messages[0]["utt"]]
+    assert np.array_equal(_assemble(lines), _whole_frames(session, kept.speech, kept.timeline))
+    # Used once: the same request again is made afresh.
+    again = _lines(client.post(f"/api/s/{sid}/speak/stream", json=body))
+    assert "prepared" not in again[0]
+
+
+@pytest.mark.parametrize("change", ["other text", "other settings", "fresh", "mask edited", "expression saved"])
+def test_a_prepared_first_part_is_not_used_for_anything_else(client, sid, change):
+    body = {"text": "你好", "voice": "espeak"}
+    assert client.post(f"/api/s/{sid}/speak/prepare", json=body).status_code == 204
+    if change == "other text":
+        body = {**body, "text": "您好"}
+    elif change == "other settings":
+        body = {**body, "emotion": "happy"}
+    elif change == "fresh":
+        body = {**body, "fresh": True}
+    elif change == "mask edited":
+        mask = client.get(f"/api/s/{sid}/mask").json()
+        box = mask["box"]
+        moved = client.post(f"/api/s/{sid}/mask/box", json={"x": box[0] + 2, "y": box[1], "w": box[2], "h": box[3],
+                                                              "commit": True})
+        assert moved.status_code == 200, moved.text
+    else:
+        pose = client.get(f"/api/s/{sid}/expression/open").json()["vertices"]
+        saved = client.post(f"/api/s/{sid}/expression/open", json={"vertices": pose})
+        assert saved.status_code == 200, saved.text
+    lines = _lines(client.post(f"/api/s/{sid}/speak/stream", json=body))
+    assert "prepared" not in lines[0]
+    if change in ("mask edited", "expression saved"):  # put the session back as it was
+        client.post(f"/api/s/{sid}/mask/reset")
+        client.delete(f"/api/s/{sid}/expression/open")
+
+
+def test_preparing_refuses_what_speaking_refuses(client, sid):
+    assert client.post(f"/api/s/{sid}/speak/prepare", json={"text": "  "}).status_code == 400
+    assert client.post(f"/api/s/{sid}/speak/prepare", json={"text": "你好", "rate": 9}).status_code == 422
+    assert client.post("/api/s/nobody/speak/prepare", json={"text": "你好"}).status_code == 404
+    # Text the voice cannot say is not an error until Speak, which shows it.
+    assert client.post(f"/api/s/{sid}/speak/prepare", json={"text": "hello", "voice": "espeak"}).status_code == 204
+    refused = client.post(f"/api/s/{sid}/speak/stream", json={"text": "hello", "voice": "espeak"})
+    assert refused.status_code == 400 and "Chinese" in refused.json()["error"]

@@ -60,6 +60,10 @@ LEAD_S = 0.1
 #: Silence after the last sound, time for the mouth to close (``pad_speech``'s default).
 TAIL_S = 0.35
 FPS = 30
+#: A first part made while the text was typed is used by Speak only this long after it was made.
+PREPARED_S = 120.0
+#: Speak waits at most this long for a first part that is still being made, then makes its own.
+PREPARE_WAIT_S = 5.0
 STATIC = Path(__file__).resolve().parent / "static"
 
 CSP = ("default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' blob: data:; "
@@ -105,6 +109,8 @@ class SpeakRequest(Life):
 class StreamRequest(SpeakRequest):
     #: One part holding the whole sentence (the path before streaming; for comparisons).
     whole: bool = False
+    #: Make it all afresh, even if its first part was prepared while the text was typed (for comparisons).
+    fresh: bool = False
 
 
 class VideoRequest(BaseModel):
@@ -170,6 +176,29 @@ def _poser(session: Session, life: Life | None = None) -> pipeline.Poser:
         pool = ExpressionPool({**poser.pool.offsets, **session.user_expressions})
         poser = dataclasses.replace(poser, pool=pool)
     return poser
+
+
+def _own_expressions(session: Session, life: Life) -> dict[str, np.ndarray]:
+    return dict(session.user_expressions) if life.my_expressions else {}
+
+
+@dataclasses.dataclass
+class _Prepared:
+    """The first part of an utterance, made from the text typed so far, before Speak was pressed."""
+
+    request: StreamRequest
+    face: pipeline.Face  # what its poses were made from ...
+    expressions: dict[str, np.ndarray]  # ... (edits replace these objects, so identity tells a change)
+    ready: threading.Event = dataclasses.field(default_factory=threading.Event)
+    made_at: float = 0.0
+    utterance: StreamedUtterance | None = None
+    first: dict[str, Any] | None = None
+
+    def matches(self, session: Session, life: Life) -> bool:
+        """Whether the face and the expressions are still those it was made with."""
+        now = _own_expressions(session, life)
+        return (self.face is session.face and now.keys() == self.expressions.keys()
+                and all(now[name] is self.expressions[name] for name in now))
 
 
 def _no_frames(_time_s: float) -> np.ndarray:
@@ -454,10 +483,9 @@ def create_app(max_sessions: int = 8, idle_s: float = 30 * 60) -> FastAPI:
                 "server_ms": {"voice": round((voiced - started) * 1000, 1),
                               "total": round((time.perf_counter() - started) * 1000, 1)}})
 
-    @app.post("/api/s/{session_id}/speak/stream")
-    def speak_stream(session_id: str, request: StreamRequest):
-        started = time.perf_counter()
-        session, settings = speaking(session_id, request)
+    def begin_utterance(session: Session, request: StreamRequest, settings: pipeline.Settings,
+                        started: float) -> tuple[StreamedUtterance, dict[str, Any]]:
+        """An utterance and its first part (raises the voice's or the text's error, as a 4xx answer)."""
         with session.lock:
             poser = _poser(session, request)
         with _SPEECH_LOCK:  # the text is read, and the voice loaded if need be, before anything is sent
@@ -469,8 +497,57 @@ def create_app(max_sessions: int = 8, idle_s: float = 30 * 60) -> FastAPI:
 
         utterance = StreamedUtterance(parts, poser, settings, secrets.randbelow(2**31), LEAD_S, TAIL_S,
                                       _SPEECH_LOCK, started, on_part=touch)
-        first = utterance.first()  # errors before the first part are ordinary JSON errors with a 4xx status
+        first = utterance.first()
         _SAMPLE_RATES[request.voice] = first["sample_rate"]
+        return utterance, first
+
+    def take_prepared(session: Session, request: StreamRequest) -> _Prepared | None:
+        """The prepared first part for exactly this request and the face as it is now, if there is one."""
+        with session.lock:
+            prepared = session.prepared
+            if prepared is None or prepared.request != request or request.fresh:
+                return None
+            session.prepared = None  # used once: the utterance goes on from where it is
+            if not prepared.matches(session, request):
+                return None
+        if not prepared.ready.wait(PREPARE_WAIT_S) or prepared.first is None:
+            return None  # still being made by a stalled request, or it failed: make it afresh
+        if time.monotonic() - prepared.made_at > PREPARED_S:
+            return None
+        return prepared
+
+    @app.post("/api/s/{session_id}/speak/prepare", status_code=204)
+    def prepare(session_id: str, request: StreamRequest):
+        """Make the first part of the text typed so far, so that Speak can answer at once.
+
+        The page calls this when the text or a setting changes and the typing pauses. Nothing is sent
+        back; a later ``/speak/stream`` with the same body, on the same face, starts from this part.
+        """
+        session, settings = speaking(session_id, request)
+        prepared = _Prepared(request, session.face, _own_expressions(session, request))
+        with session.lock:
+            session.prepared = prepared  # a newer text replaces an older one
+        try:
+            prepared.utterance, prepared.first = begin_utterance(session, request, settings, time.perf_counter())
+            prepared.made_at = time.monotonic()
+        except ImageTalkError:
+            pass  # Speak will make it again and show the error
+        finally:
+            prepared.ready.set()
+        return Response(status_code=204)
+
+    @app.post("/api/s/{session_id}/speak/stream")
+    def speak_stream(session_id: str, request: StreamRequest):
+        started = time.perf_counter()
+        session, settings = speaking(session_id, request)
+        prepared = take_prepared(session, request)
+        if prepared is not None:
+            utterance, first = prepared.utterance, prepared.first
+            utterance.hand_over(started)
+            first = {**first, "prepared": True, "server_ms": round((time.perf_counter() - started) * 1000, 1)}
+        else:
+            # Errors before the first part are ordinary JSON errors with a 4xx status.
+            utterance, first = begin_utterance(session, request, settings, started)
         key = secrets.token_urlsafe(8)
 
         def lines() -> Iterator[bytes]:

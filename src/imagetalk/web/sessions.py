@@ -51,6 +51,8 @@ class Session:
     image_png: bytes = b""
     lock: threading.RLock = field(default_factory=threading.RLock)
     last_used: float = field(default_factory=time.monotonic)
+    #: The first part of what the page will likely speak next, made while the text was typed (web/app.py).
+    prepared: Any = None
     _poser: Poser | None = None
 
     @property

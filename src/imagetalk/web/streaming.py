@@ -28,7 +28,7 @@ import numpy as np
 
 from imagetalk import pipeline
 from imagetalk.errors import VoiceError
-from imagetalk.types import Speech, Timeline
+from imagetalk.types import Speech, Syllable, Timeline
 from imagetalk.web.codec import encode_stream, wav_bytes
 
 __all__ = ["StreamedUtterance", "first_change_s"]
@@ -191,6 +191,15 @@ class StreamedUtterance:
         self.lead_s = pipeline.lead_for(piece, self._settings, self._most_lead_s)
         return self._message([piece], final=False, first_frames=math.ceil(_FIRST_FRAMES_S * self._settings.fps))
 
+    def hand_over(self, started: float) -> None:
+        """The first part, made in advance, goes out now for a request that came in at ``started``.
+
+        The timings reported and the pace of the parts count from this request, not from the one that
+        made the first part.
+        """
+        self._started = started
+        self._sent.first_at = time.perf_counter()
+
     def rest(self) -> Iterator[dict[str, Any]]:
         """The following messages: the first part's remaining frames, then the parts, the last one with
         ``"last": true`` and the tail's silence."""
@@ -283,6 +292,9 @@ class StreamedUtterance:
             "from_frame": start_frame, "frames": sent_frames, "fps": fps, "stream": stream,
             "voice": speech.voice, "lead_s": self.lead_s, "server_ms": round((now - self._started) * 1000, 1),
             "voice_ms": round(self._voice_ms, 1)}
+        if first:  # when the first syllable's sound begins, in the utterance (the page reports it)
+            message["sound_s"] = next((span[0] for item, span in zip(speech.items, speech.spans_s, strict=True)
+                                       if isinstance(item, Syllable)), self.lead_s)
         self._messages += 1
         if final:
             self.speech, self.timeline = speech, timeline

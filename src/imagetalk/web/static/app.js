@@ -5,15 +5,17 @@
 (() => {
   const $ = (id) => document.getElementById(id);
   const MAX_CSS = 640; // the longest side of the stage on screen
-  const FADE_S = 0.15; // cross-fade between streams (idle <-> speech)
+  const SOFTWARE_IDLE_MS = 66; // the idle face's frame interval when drawn without a GPU
+  const FADE_S = 0.15; // the jump between streams (idle <-> speech) fades out over this
   const LOOP_FADE_S = 1.0; // cross-fade at the seam of the looped idle stream
 
   const state = {
     info: null, sid: null, width: 0, height: 0, scale: 1,
     neutral: null, preview: null, box: null, angle: 0, undo: 0,
     idle: null, idleStart: 0, speech: null, speaking: false, lastUtt: null, utt: null, timing: null,
-    whole: false, drawWhileWaiting: false, // switches for comparisons (benchmarks/bench_web.py)
-    from: null, fromTime: 0, shown: null, frames: 0,
+    whole: false, drawWhileWaiting: false, prepare: true, // switches for comparisons (benchmarks/bench_web.py)
+    preparedKey: null, prepared: null, // the body of the first part the server is making or has made
+    from: null, fromTime: 0, jump: null, shown: null, frames: 0, drawnAt: 0,
     expr: null, exprName: "", dragging: null, renderer: null, image: null,
   };
   window.imagetalk = state; // for tests and the curious
@@ -108,16 +110,26 @@
     if (state.speaking && u && u.stream.frames) offsets = sample(u.stream, u.time, buffer(scratchA, u.stream.n));
     else if (state.idle) offsets = idleOffsets(now);
     if (!offsets) return null;
+    // A switch of stream fades out the jump it makes, not the new stream: the difference between the pose
+    // last shown and the new stream's first pose decays to nothing, while the new stream moves in full from
+    // its first frame (a cross-fade would damp the mouth's first shaping, which starts with the sound).
     if (state.from) {
       const w = (now - state.fromTime) / 1000 / FADE_S;
-      if (w >= 1) state.from = null;
-      else for (let k = 0; k < offsets.length; k++) offsets[k] = state.from[k] * (1 - w) + offsets[k] * w;
+      if (w >= 1 || state.from.length !== offsets.length) state.from = null;
+      else {
+        if (!state.jump) state.jump = state.from.map((value, k) => value - offsets[k]);
+        for (let k = 0; k < offsets.length; k++) offsets[k] += state.jump[k] * (1 - w);
+      }
     }
     return offsets;
   }
 
-  function startFade(now) {
-    if (state.shown) { state.from = Float32Array.from(state.shown); state.fromTime = now; }
+  // `start`: the new stream's pose at its own time 0, when known. The jump is measured against it, so that
+  // the motion the new stream makes between its time 0 and the first frame drawn is kept.
+  function startFade(now, start = null) {
+    if (!state.shown) return;
+    state.from = Float32Array.from(state.shown); state.fromTime = now;
+    state.jump = start && start.length === state.from.length ? state.from.map((value, k) => value - start[k]) : null;
   }
 
   // ------------------------------------------------------------------ drawing
@@ -147,7 +159,10 @@
   }
 
   function webglRenderer(canvas, image, triangles) {
-    const gl = canvas.getContext("webgl", { preserveDrawingBuffer: true, premultipliedAlpha: false, antialias: true });
+    // A context that would be drawn without a GPU is refused at first, to know that it is software.
+    const options = { preserveDrawingBuffer: true, premultipliedAlpha: false, antialias: true };
+    let gl = canvas.getContext("webgl", { ...options, failIfMajorPerformanceCaveat: true }), software = false;
+    if (!gl) { gl = canvas.getContext("webgl", options); software = true; }
     if (!gl) return null;
     const textured = compile(gl, VERTEX_SHADER, TEXTURE_SHADER);
     const coloured = compile(gl, VERTEX_SHADER, COLOUR_SHADER);
@@ -169,7 +184,7 @@
     gl.bindBuffer(gl.ARRAY_BUFFER, quadUv);
     gl.bufferData(gl.ARRAY_BUFFER, new Float32Array([0, 0, 1, 0, 0, 1, 1, 1]), gl.STATIC_DRAW);
     return {
-      kind: "webgl",
+      kind: "webgl", software,
       draw(pos, uv, mouthFan, alpha) {
         gl.viewport(0, 0, canvas.width, canvas.height);
         gl.clearColor(0, 0, 0, 1); gl.clear(gl.COLOR_BUFFER_BIT);
@@ -204,7 +219,7 @@
   function canvasRenderer(canvas, image, triangles) {
     const ctx = canvas.getContext("2d");
     return {
-      kind: "2d",
+      kind: "2d", software: true,
       draw(pos, uv, mouthFan, alpha) {
         const s = canvas.width / state.width, W = state.width, H = state.height;
         ctx.setTransform(1, 0, 0, 1, 0, 0); ctx.drawImage(image, 0, 0, canvas.width, canvas.height);
@@ -269,6 +284,12 @@
     // of a core that, with the server on the same machine, the voice needs (benchmarks/bench_web.py).
     const waiting = state.utt && state.utt.active && !state.utt.segments.length;
     if (waiting && !state.drawWhileWaiting && state.frames > 0) return;
+    // Drawn without a GPU, each frame costs most of a core (measured in headless Chromium: 1.9 cores at 30 fps),
+    // which the voice on the same machine needs when Speak is pressed; the idle face moves slowly, so it is
+    // drawn at 15 fps. Speech, editing and key frames are drawn at every frame the browser offers.
+    const idle = !state.speaking && !state.dragging && !state.preview && !state.expr;
+    if (state.renderer.software && idle && state.frames > 0 && now - state.drawnAt < SOFTWARE_IDLE_MS) return;
+    state.drawnAt = now;
     const base = state.preview || state.neutral;
     const n = base.length, pos = buffer(posHolder, n), uv = buffer(uvHolder, n);
     for (let i = 0; i < n; i += 2) { uv[i] = (base[i] + 0.5) / state.width; uv[i + 1] = (base[i + 1] + 0.5) / state.height; }
@@ -295,7 +316,7 @@
     if (!u.lipsAtStart) { u.lipsAtStart = lips.map((i) => [pos[2 * i], pos[2 * i + 1]]); return; }
     if (!u.playing) return;
     const moved = lips.some((i, k) => Math.hypot(pos[2 * i] - u.lipsAtStart[k][0], pos[2 * i + 1] - u.lipsAtStart[k][1]) > 0.5);
-    if (moved) u.marks.mouth = Math.round(now - u.started);
+    if (moved) { u.marks.mouth = Math.round(now - u.started); showProgress(u); }
   }
   const posHolder = { v: null }, uvHolder = { v: null };
 
@@ -349,7 +370,41 @@
     state.idle = stream; state.idleStart = performance.now();
   }
   let idleTimer = 0;
-  const reloadIdle = () => { clearTimeout(idleTimer); idleTimer = setTimeout(() => loadIdle().catch(() => {}), 150); };
+  // The face or a setting changed: a new idle loop, and the text's first part made again.
+  const reloadIdle = () => {
+    clearTimeout(idleTimer); idleTimer = setTimeout(() => loadIdle().catch(() => {}), 150);
+    state.preparedKey = null; schedulePrepare();
+  };
+
+  // Speak answers at once when the server already has the first part: it is made while the user types,
+  // as soon as the typing pauses (and again after each utterance, for Speak pressed again). The server keeps
+  // it for a request with exactly the same body, on the same face; anything else is made afresh.
+  // A keystroke waits for the next one; a paste or an input method's commit (many characters at once) is
+  // prepared at once. One request at a time: a change meanwhile is prepared when it is done.
+  const PREPARE_AFTER_MS = 120;
+  let prepareTimer = 0, preparing = false, prepareAgain = false;
+  const speakBody = (text) => ({ ...lifeSettings(), text, whole: state.whole, fresh: !state.prepare });
+  function schedulePrepare(delay = PREPARE_AFTER_MS) {
+    clearTimeout(prepareTimer);
+    if (state.prepare) prepareTimer = setTimeout(() => prepareNow().catch(() => {}), delay);
+  }
+  async function prepareNow() {
+    if (preparing) { prepareAgain = true; return; }
+    const text = $("text").value;
+    if (!state.prepare || !state.sid || !text.trim() || text.length > state.info.max_text) return;
+    if (state.utt && state.utt.active && !state.utt.done) { schedulePrepare(); return; } // the voice is busy
+    const key = JSON.stringify(speakBody(text));
+    if (key === state.preparedKey) return;
+    state.preparedKey = key; state.prepared = null; preparing = true;
+    try {
+      const response = await fetch(`/api/s/${state.sid}/speak/prepare`, {
+        method: "POST", headers: { "Content-Type": "application/json" }, body: key });
+      if (state.preparedKey === key) { if (response.ok) state.prepared = key; else state.preparedKey = null; }
+    } finally {
+      preparing = false;
+      if (prepareAgain) { prepareAgain = false; schedulePrepare(0); }
+    }
+  }
 
   // ------------------------------------------------------------------ sound: the parts back to back (Web Audio)
 
@@ -357,6 +412,10 @@
   // started on the one AudioContext timeline exactly where the previous part ends, so the parts play as one
   // sound. The pose is taken from that clock: the time heard now, mapped back to the utterance's time.
   const START_AHEAD_S = 0.012; // a part is started this far ahead, so its start time is exact
+  // The smallest output buffer the browser allows: Chromium gives "interactive" 10 ms of buffer and 32 ms of
+  // output latency, 0 gives 5 ms and 16 ms (measured headless), and the first sound comes that much sooner.
+  // The graph is a few buffer sources into one gain, so so small a buffer costs the audio thread nothing.
+  const LATENCY_HINT = 0;
   const sound = { ctx: null, out: null };
 
   // One context at the voice's sample rate: the buffers play unresampled and every part starts on a whole
@@ -366,8 +425,8 @@
     if (sound.ctx && rate && sound.ctx.sampleRate !== rate && !busy) { sound.ctx.close().catch(() => {}); sound.ctx = null; }
     if (!sound.ctx) {
       const Context = window.AudioContext || window.webkitAudioContext;
-      try { sound.ctx = new Context(rate ? { sampleRate: rate, latencyHint: "interactive" } : { latencyHint: "interactive" }); }
-      catch (_) { sound.ctx = new Context({ latencyHint: "interactive" }); } // a rate this browser refuses
+      try { sound.ctx = new Context(rate ? { sampleRate: rate, latencyHint: LATENCY_HINT } : { latencyHint: LATENCY_HINT }); }
+      catch (_) { sound.ctx = new Context({ latencyHint: LATENCY_HINT }); } // a rate this browser refuses
       sound.out = sound.ctx.createGain();
       sound.out.connect(sound.ctx.destination);
       state.sound = sound;
@@ -478,9 +537,11 @@
     if (t === null) return;
     u.time = t;
     if (!u.playing) {
-      u.playing = true; startFade(now); state.speaking = true; state.speech = u.stream;
+      u.playing = true; state.speaking = true; state.speech = u.stream;
+      startFade(now, u.stream.frames ? sample(u.stream, 0, new Float32Array(u.stream.n)) : null);
       u.marks.motion = Math.round(now - u.started);
       u.marks.audio = Math.round(now - (heard - u.segments[0].when) * 1000 - u.started);
+      u.marks.sound = u.marks.audio + Math.round(1000 * u.soundS); // the first syllable's onset, heard
       showProgress(u);
     }
     if (u.done && t >= u.duration - 1e-6) { u.active = false; state.speaking = false; startFade(now); }
@@ -488,8 +549,9 @@
 
   function showProgress(u) {
     if (!u.playing) return;
-    let text = `first sound and motion after ${u.marks.motion} ms (first part from the server after ` +
-      `${u.marks.firstPart} ms, voice ${u.voice})`;
+    let text = `first sound after ${u.marks.sound} ms` +
+      (u.marks.mouth !== undefined ? `, the lips moving after ${u.marks.mouth} ms` : "") +
+      ` (first part from the server after ${u.marks.firstPart} ms, voice ${u.voice})`;
     if (u.done) {
       const bytes = u.parts.reduce((sum, part) => sum + part.streamBytes, 0);
       text += `; ${u.duration.toFixed(1)} s of speech in ${u.parts.length} parts, the last after ` +
@@ -519,6 +581,7 @@
       samples: message.samples, streamBytes: message.stream ? Math.floor(message.stream.length * 3 / 4) : 0 });
     if (message.index === 0) {
       u.key = message.utt; u.voice = message.voice; u.marks.firstPart = arrived; u.marks.server = message.server_ms;
+      u.soundS = message.sound_s;
       state.info.sample_rates = { ...(state.info.sample_rates || {}), [$("voice").value]: message.sample_rate };
       $("speak").disabled = false; // Speak again interrupts
     }
@@ -527,6 +590,7 @@
       u.stream.duration = u.duration; u.marks.lastPart = arrived;
       state.lastUtt = message.utt; $("download").disabled = false;
       showProgress(u);
+      schedulePrepare(); // for Speak pressed again
     }
   }
 
@@ -558,8 +622,8 @@
     state.utt = u; state.timing = u.marks;
     $("speak").disabled = true; say("speaking…");
     try {
-      const response = await postJSON(`/api/s/${state.sid}/speak/stream`, { ...lifeSettings(), text, whole: state.whole },
-        u.controller.signal);
+      clearTimeout(prepareTimer); state.preparedKey = null; state.prepared = null; // used now, or not at all
+      const response = await postJSON(`/api/s/${state.sid}/speak/stream`, speakBody(text), u.controller.signal);
       u.marks.response = Math.round(performance.now() - started);
       await readLines(response, (message) => onMessage(u, message));
       if (u.active && !u.done) throw new Error("the speech stopped before its end; press Speak again");
@@ -601,8 +665,10 @@
     for (const id of ["speak", "undo", "reset", "save-mask", "expr-name"]) $(id).disabled = false;
     $("download").disabled = true;
     updateButtons();
-    say(`mask fitted (${body.mask.source}); drawing with ${state.renderer.kind}. Type text and press Speak.`);
+    say(`mask fitted (${body.mask.source}); drawing with ${state.renderer.kind}` +
+      `${state.renderer.software ? " without a GPU (the idle face at 15 fps)" : ""}. Type text and press Speak.`);
     await loadIdle();
+    state.preparedKey = null; schedulePrepare(); // text typed before the face was chosen
   }
 
   function applyMask(mask) {
@@ -760,6 +826,13 @@
     for (const id of ["voice", "emotion", "strength", "coarticulation", "blink", "head", "jitter"]) {
       $(id).addEventListener("change", reloadIdle);
     }
+    $("rate").addEventListener("change", schedulePrepare);
+    // While an input method composes, the text is not final yet: wait for the composition's end.
+    $("text").addEventListener("input", (e) => {
+      const many = (e.inputType || "").startsWith("insertFrom") || (e.data || "").length > 1;
+      if (!e.isComposing) schedulePrepare(many ? 0 : PREPARE_AFTER_MS);
+    });
+    $("text").addEventListener("compositionend", () => schedulePrepare(0));
     $("voice").addEventListener("change", () => audioContext(voiceRate()));
     audioContext(voiceRate()); // opened now, so that Speak does not wait for it
     $("download").addEventListener("click", async () => {
