@@ -8,20 +8,23 @@ has loaded both voices, and uploads the astronaut photo. Then:
   the first part); and the streamed ``POST /speak/stream``, timed to its first line (the first part's WAV
   and frames) and to its last. For the neural voice and espeak.
 * **Browser**, headless Chromium through Playwright (skipped without them): the page as a user has it,
-  Speak clicked. Three paths, interleaved: the text pasted and Speak pressed at once (nothing made in
-  advance: the page's ``prepare`` switch off); the whole sentence made first (the page's ``whole`` switch:
-  one part holding the whole sentence, through the same player); and the text typed, Speak pressed after a
-  pause (the page has had the server make the first part when the typing paused, as it does for a user).
-  Times from the click, measured in the page: the first part's arrival (and, on the server's clock, when
-  it was made); its sound scheduled; the first audio sample reaching the output (the Web Audio clock,
-  output latency included); the first syllable's sound reaching the output (that sample plus the lead
-  silence: the **first sound**); the first frame drawn from the utterance's stream; the first frame drawn
-  with the lips moved more than 0.5 px from where they were at the click (the **first motion**). Blink,
-  head motion, jitter and the mesh overlay are off, so that only speech moves the mouth; then, in separate
-  runs, the mouth region of the canvas itself is read back every frame to check the last figure.
+  Speak clicked. Four paths, interleaved (``MODES``): a new sentence pasted and Speak clicked at once
+  (``page.fill`` then ``page.click``: the page asks the server for the first part as the text arrives, and
+  Speak picks it up, made or still being made); the text typed and Speak pressed after a pause (the first
+  part was made when the typing paused); nothing made in advance (the page's ``prepare`` switch off: the
+  voice starts when Speak is pressed); and the whole sentence made first (the page's ``whole`` switch: one
+  part holding the whole sentence, through the same player; the path before streaming). Times from the
+  click, measured in the page: the first part's arrival (and, on the server's clock, when it was made);
+  its sound scheduled; the first audio sample reaching the output (the Web Audio clock, output latency
+  included); the first syllable's sound reaching the output (that sample plus the lead silence: the
+  **first sound**); the first frame drawn from the utterance's stream; the first frame drawn with the lips
+  moved more than 0.5 px from where they were at the click (the **first motion**). Blink, head motion,
+  jitter and the mesh overlay are off, so that only speech moves the mouth (the page still draws the idle
+  face, at 15 fps without a GPU); then, in separate runs, the mouth region of the canvas itself is read
+  back every frame to check the last figure.
 
-Each figure is the median (and 90th percentile) of the runs; the whole-sentence path runs in the same
-session, interleaved with the streamed one, and the table shows the ratio.
+Each figure is the median (and 90th percentile) of the runs; the four paths run in the same session,
+interleaved, so that a change of load touches them alike.
 
 Run: ``python benchmarks/bench_web.py [--runs 15] [--browser-runs 10] [--no-browser]``
 """
@@ -151,11 +154,25 @@ def _server(client: httpx.Client, sid: str, runs: int) -> None:
     print()
 
 
-def _speak(page, whole: bool, prepared: bool = False, watch: bool = False) -> dict:
-    page.evaluate(f"() => {{ window.imagetalk.whole = {str(whole).lower()}; "
-                  f"window.imagetalk.prepare = {str(prepared).lower()}; }}")
-    if prepared:  # typed a while ago: the page has had the first part made (it does so when typing pauses)
-        page.dispatch_event("#text", "input")  # what typing does
+#: "pasted" speaks a new sentence each time (one the server has not prepared), all starting as SENTENCE does.
+PASTED = ("我們今天一起去學校看", "我們後天一起去海邊走", "我們昨天一起在家裡睡")
+MODES = {
+    "pasted": "pasted, Speak at once",
+    "typed": "typed, Speak after a pause",
+    "cold": "nothing made in advance",
+    "whole": "whole sentence first",
+}
+
+
+def _speak(page, mode: str, run: int = 0, watch: bool = False) -> dict:
+    """Speak as ``mode`` says (see MODES) and return the page's marks."""
+    page.evaluate(f"() => {{ window.imagetalk.whole = {str(mode == 'whole').lower()}; "
+                  f"window.imagetalk.prepare = {str(mode in ('pasted', 'typed')).lower()}; }}")
+    text = PASTED[run % len(PASTED)] if mode == "pasted" else SENTENCE
+    if page.input_value("#text") != text or mode == "pasted":
+        page.fill("#text", text)  # an input event, as a paste makes: the page asks for the first part at once
+    if mode == "typed":  # typed a while ago: the page has had the first part made (as it does when typing pauses)
+        page.dispatch_event("#text", "input")
         page.wait_for_function("() => { const s = window.imagetalk; return s.prepared !== null && "
                                "s.prepared === s.preparedKey; }", timeout=30000)
         time.sleep(0.2)
@@ -178,8 +195,7 @@ def _browser(url: str, png: bytes, runs: int) -> None:
         print("Browser: skipped (no Chromium)")
         return
     keys = ("server", "firstPart", "scheduled", "audio", "sound", "motion", "mouth")
-    modes = {"streamed": (False, False), "whole sentence": (True, False), "typed": (False, True)}
-    results: dict[str, dict[str, list[float]]] = {mode: {key: [] for key in keys} for mode in modes}
+    results: dict[str, dict[str, list[float]]] = {mode: {key: [] for key in keys} for mode in MODES}
     check: list[tuple[float, float]] = []
     with tempfile.TemporaryDirectory() as folder, sync_playwright() as playwright:
         face = Path(folder) / "astronaut.png"
@@ -196,17 +212,16 @@ def _browser(url: str, png: bytes, runs: int) -> None:
         for name in ("jitter", "head"):
             page.eval_on_selector(f"#{name}", "(e) => { e.value = '0'; e.dispatchEvent(new Event('change')); }")
         time.sleep(1.0)  # the new, still, idle stream
-        page.fill("#text", SENTENCE)
         for index in range(runs + 1):
-            for mode, (whole, prepared) in modes.items():
-                marks = _speak(page, whole, prepared)
+            for mode in MODES:
+                marks = _speak(page, mode, index)
                 if index:  # the first round warms up
                     for key in keys:
                         results[mode][key].append(marks[key])
         # The canvas itself, in separate runs: reading it back each frame slows the page down.
         page.evaluate(WATCH)
         for _ in range(max(3, runs // 2)):
-            marks = _speak(page, False, watch=True)
+            marks = _speak(page, "cold", watch=True)
             check.append((marks["canvas"], marks["mouth"]))
         browser.close()
     names = {"server": "request to the first part made (server clock)",
@@ -216,16 +231,20 @@ def _browser(url: str, png: bytes, runs: int) -> None:
              "sound": "click to the first syllable's sound played (**first sound**)",
              "motion": "click to the first frame of the utterance drawn",
              "mouth": "click to the lips drawn moving (**first motion**)"}
-    print(f"Browser (headless Chromium, software WebGL), neural voice, {runs} runs each, interleaved")
+    print(f"Browser (headless Chromium, software WebGL), neural voice, {runs} runs each, interleaved; "
+          "median (90th percentile)")
     print()
-    print("| from Speak | pasted, Speak at once: median | p90 | whole sentence first: median | whole / streamed | "
-          "typed, Speak after a pause: median | p90 |")
-    print("|---|---|---|---|---|---|---|")
+    print("| from Speak | " + " | ".join(MODES.values()) + " |")
+    print("|---|" + "---|" * len(MODES))
     for key in keys:
-        new, old, typed = (results[mode][key] for mode in modes)
-        print(f"| {names[key]} | {statistics.median(new):.0f} ms | {_percentile(new, 0.9):.0f} ms | "
-              f"{statistics.median(old):.0f} ms | {statistics.median(old) / statistics.median(new):.2f} | "
-              f"{statistics.median(typed):.0f} ms | {_percentile(typed, 0.9):.0f} ms |")
+        cells = [f"{statistics.median(results[mode][key]):.0f} ({_percentile(results[mode][key], 0.9):.0f}) ms"
+                 for mode in MODES]
+        print(f"| {names[key]} | " + " | ".join(cells) + " |")
+    first = {mode: max(statistics.median(results[mode]["sound"]), statistics.median(results[mode]["mouth"]))
+             for mode in MODES}
+    print("\nFirst sound and motion (the later of the two medians): " +
+          "; ".join(f"{MODES[mode]} {first[mode]:.0f} ms" for mode in MODES) +
+          f". Whole sentence first / nothing made in advance = {first['whole'] / first['cold']:.2f}.")
     canvas = [c for c, _ in check]
     print(f"\nCanvas check, streamed, {len(check)} runs reading the mouth region back every frame: pixels changed "
           f"after {statistics.median(canvas):.0f} ms (median; the page's own mark in the same runs: "
@@ -274,7 +293,10 @@ def main() -> None:
             _browser(base, png.tobytes(), args.browser_runs)
     finally:
         server.terminate()
-        server.wait(10)
+        try:
+            server.wait(10)
+        except subprocess.TimeoutExpired:
+            server.kill()
 
 
 if __name__ == "__main__":

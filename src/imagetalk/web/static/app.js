@@ -24,7 +24,7 @@
 
   function say(text) { $("status").textContent = text; }
   function fail(text) { const e = $("error"); e.textContent = text; e.hidden = false; }
-  function clearError() { $("error").hidden = true; $("error").textContent = ""; }
+  function clearError() { if (!$("error").hidden) { $("error").hidden = true; $("error").textContent = ""; } }
 
   async function api(path, options = {}) {
     let response;
@@ -159,11 +159,15 @@
   }
 
   function webglRenderer(canvas, image, triangles) {
-    // A context that would be drawn without a GPU is refused at first, to know that it is software.
+    // Drawn without a GPU? A context the browser itself calls slow is refused at first; Chromium's SwiftShader
+    // is not (headless Chromium draws with it), so the renderer's name is asked too.
     const options = { preserveDrawingBuffer: true, premultipliedAlpha: false, antialias: true };
     let gl = canvas.getContext("webgl", { ...options, failIfMajorPerformanceCaveat: true }), software = false;
     if (!gl) { gl = canvas.getContext("webgl", options); software = true; }
     if (!gl) return null;
+    const info = gl.getExtension("WEBGL_debug_renderer_info");
+    const name = String(gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
+    software = software || /swiftshader|llvmpipe|softpipe|software|basic render/i.test(name);
     const textured = compile(gl, VERTEX_SHADER, TEXTURE_SHADER);
     const coloured = compile(gl, VERTEX_SHADER, COLOUR_SHADER);
     const texture = gl.createTexture();
@@ -279,10 +283,11 @@
     requestAnimationFrame(frame);
     followSound(now);
     if (!state.renderer || !state.neutral) return;
-    // While the first part of an utterance is on its way no new frame is drawn: the idle motion is slow, so a
-    // tenth of a second or two of stillness does not show, and drawing (in software, without a GPU) takes much
-    // of a core that, with the server on the same machine, the voice needs (benchmarks/bench_web.py).
-    const waiting = state.utt && state.utt.active && !state.utt.segments.length;
+    // From Speak until the first sound no new frame is drawn: the idle motion is slow, so a tenth of a second
+    // of stillness does not show, and drawing (in software, without a GPU) takes much of a core that, with
+    // the server on the same machine, the voice needs, and holds up the next frame, the utterance's first
+    // (benchmarks/bench_web.py).
+    const waiting = state.utt && state.utt.active && !state.utt.playing;
     if (waiting && !state.drawWhileWaiting && state.frames > 0) return;
     // Drawn without a GPU, each frame costs most of a core (measured in headless Chromium: 1.9 cores at 30 fps),
     // which the voice on the same machine needs when Speak is pressed; the idle face moves slowly, so it is
@@ -310,13 +315,14 @@
 
   // For the latency figures: when the drawn lips first move away from where they were at Speak.
   function noteMouth(now, pos) {
+    const lips = mouthInfo.inner.concat(mouthInfo.outer);
+    state.lips = lips.map((i) => [pos[2 * i], pos[2 * i + 1]]); // as last drawn: where Speak finds them
     const u = state.utt;
     if (!u || u.marks.mouth !== undefined) return;
-    const lips = mouthInfo.inner.concat(mouthInfo.outer);
-    if (!u.lipsAtStart) { u.lipsAtStart = lips.map((i) => [pos[2 * i], pos[2 * i + 1]]); return; }
+    if (!u.lipsAtStart) { u.lipsAtStart = state.lips; return; }
     if (!u.playing) return;
     const moved = lips.some((i, k) => Math.hypot(pos[2 * i] - u.lipsAtStart[k][0], pos[2 * i + 1] - u.lipsAtStart[k][1]) > 0.5);
-    if (moved) { u.marks.mouth = Math.round(now - u.started); showProgress(u); }
+    if (moved) { u.marks.mouth = Math.round(now - u.started); setTimeout(() => showProgress(u), 250); }
   }
   const posHolder = { v: null }, uvHolder = { v: null };
 
@@ -542,7 +548,7 @@
       u.marks.motion = Math.round(now - u.started);
       u.marks.audio = Math.round(now - (heard - u.segments[0].when) * 1000 - u.started);
       u.marks.sound = u.marks.audio + Math.round(1000 * u.soundS); // the first syllable's onset, heard
-      showProgress(u);
+      setTimeout(() => showProgress(u), 250); // not in the first frames of speech (see speak)
     }
     if (u.done && t >= u.duration - 1e-6) { u.active = false; state.speaking = false; startFade(now); }
   }
@@ -583,7 +589,6 @@
       u.key = message.utt; u.voice = message.voice; u.marks.firstPart = arrived; u.marks.server = message.server_ms;
       u.soundS = message.sound_s;
       state.info.sample_rates = { ...(state.info.sample_rates || {}), [$("voice").value]: message.sample_rate };
-      $("speak").disabled = false; // Speak again interrupts
     }
     if (message.last) {
       u.done = true; u.duration = (message.start_sample + message.samples) / message.sample_rate;
@@ -619,8 +624,11 @@
     stopUtterance(state.utt, started); // Speak while speaking starts afresh
     const ctx = audioContext(voiceRate()); // while the key press or click still counts as the user's gesture
     const u = newUtterance(started, ctx);
+    u.lipsAtStart = state.lips; // the lips as drawn at the click, for the latency mark
     state.utt = u; state.timing = u.marks;
-    $("speak").disabled = true; say("speaking…");
+    // Nothing on the page changes at the click: without a GPU every repaint holds up the next frames, and the
+    // first sound follows in about a tenth of a second. Only a slow answer is announced.
+    setTimeout(() => { if (state.utt === u && !u.playing && u.active) say("speaking…"); }, 250);
     try {
       clearTimeout(prepareTimer); state.preparedKey = null; state.prepared = null; // used now, or not at all
       const response = await postJSON(`/api/s/${state.sid}/speak/stream`, speakBody(text), u.controller.signal);
@@ -632,8 +640,6 @@
       if ($("error").hidden) fail(error.message); // (an HTTP error is shown already)
       stopUtterance(u, performance.now());
       say("");
-    } finally {
-      if (state.utt === u) $("speak").disabled = false;
     }
   }
 
