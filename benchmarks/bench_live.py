@@ -8,8 +8,9 @@ Prints two tables:
   speaking and with the mask overlay, with the ratio to a baseline that only blits one static frame;
 * latency from Enter to the start of sound and motion for a 10-syllable sentence, speaking it in one
   go (pipeline.speak) or clause by clause (streamed, the first clause plays while the rest is made),
-  measured with the loop running at 60 fps. The first voiced sound comes LEAD_S (0.1 s) later: the
-  mouth takes its shape in that lead (paper §4.1, rule 1).
+  measured with the loop running at 60 fps. The first syllable's sound comes the lead silence later
+  (``pipeline.lead_for``: as long as the mouth needs to shape it, paper §4.1 rule 1), shown as its own
+  column.
 """
 
 from __future__ import annotations
@@ -100,12 +101,14 @@ def main() -> None:
 
     print(f"\nEnter to first sound and motion, {SENTENCE!r} (10 syllables), loop paced at 60 fps, "
           f"median of {args.trials}")
-    print(f"| {'voice':<8} | {'mode':<9} | {'median ms':>9} | {'min ms':>7} | {'max ms':>7} |")
-    print(f"|{'-' * 10}|{'-' * 11}|{'-' * 11}|{'-' * 9}|{'-' * 9}|")
+    print(f"| {'voice':<8} | {'mode':<9} | {'median ms':>9} | {'min ms':>7} | {'max ms':>7} | {'+ lead: sound ms':>16} |")
+    print(f"|{'-' * 10}|{'-' * 11}|{'-' * 11}|{'-' * 9}|{'-' * 9}|{'-' * 18}|")
     for voice in args.voices.split(","):
         for mode, stream in (("whole", None), ("streamed", streamed)):
             try:
                 pipeline.speak("啊", voice)  # the voice loaded, as after the player's warm-up
+                first = next(iter(streamed(SENTENCE, voice, 1.0)))
+                lead_ms = 1000 * pipeline.lead_for(first, pipeline.Settings(voice=voice), live.LEAD_S)
             except Exception as error:  # noqa: BLE001 - a voice not installed is reported, not fatal
                 print(f"| {voice:<8} | {mode:<9} | {'n/a':>9} | {type(error).__name__}: {error}")
                 break
@@ -120,9 +123,9 @@ def main() -> None:
                     player.run(max_seconds=0.3)
                 latencies = player.stats().latencies_ms
             print(f"| {voice:<8} | {mode:<9} | {statistics.median(latencies):9.0f} | {min(latencies):7.0f} | "
-                  f"{max(latencies):7.0f} |")
-    print(f"\n(the first voiced sample follows {live.LEAD_S * 1000:.0f} ms of lead silence, "
-          "in which the mouth takes its first shape)")
+                  f"{max(latencies):7.0f} | {statistics.median(latencies) + lead_ms:16.0f} |")
+    print("\n(motion starts with the first sample; the first syllable is heard after the lead silence, in which "
+          "the mouth takes its first shape)")
     print(f"load average at end: {os.getloadavg()[0]:.2f}")
 
 
