@@ -108,3 +108,18 @@ def test_scaled_output_and_incremental(setup):
     b = r.render(pose(open=1.0), out=buf, incremental=True)
     assert np.array_equal(a, b)
     assert a.shape == (256, 256, 3)
+
+
+def test_the_mesh_overlay_draws_every_edge_at_either_size():
+    from imagetalk.render.overlay import draw_mesh
+
+    image = np.full((120, 100, 3), 128, np.uint8)
+    vertices = np.array([[10.0, 10.0], [90.0, 10.0], [50.0, 100.0], [50.0, 40.0]])
+    triangles = np.array([[0, 1, 3], [1, 2, 3], [2, 0, 3]])
+    for supersample, scale in ((False, 1), (True, 2)):
+        drawn = draw_mesh(image, vertices, triangles, supersample=supersample)
+        assert drawn.shape == (120 * scale, 100 * scale, 3) and np.array_equal(image, np.full_like(image, 128))
+        for a, b in ((0, 1), (1, 2), (2, 0), (0, 3), (1, 3), (2, 3)):  # the middle of each of the 6 edges is green
+            x, y = np.round((vertices[a] + vertices[b]) / 2 * scale).astype(int)
+            patch = drawn[y - 1 : y + 2, x - 1 : x + 2].reshape(-1, 3).astype(int)
+            assert (patch[:, 1] - patch[:, 0]).max() > 30, (supersample, a, b)

@@ -766,11 +766,11 @@ class LivePlayer:
         face = self._face
         height, width = frame.shape[:2]
         scale = np.array([width / face.image.shape[1], height / face.image.shape[0]])
-        canvas = draw_mesh(frame, (vertices + 0.5) * scale - 0.5, face.mask.triangles, fixed=~self._poser.moving)
-        surface = self._surface(canvas)
-        if canvas.shape[:2] != frame.shape[:2]:  # draw_mesh draws small images at twice the size
-            surface = self._pg.transform.smoothscale(surface, (width, height))
-        return surface
+        # Drawn at the frame's own size: supersampled (and scaled back) it took 20 ms a frame, a third of the
+        # loop's time at 60 fps.
+        canvas = draw_mesh(frame, (vertices + 0.5) * scale - 0.5, face.mask.triangles, fixed=~self._poser.moving,
+                           supersample=False)
+        return self._surface(canvas)
 
     def _show(self, picture, speaking: bool) -> None:
         pg = self._pg

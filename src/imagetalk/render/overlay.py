@@ -9,7 +9,7 @@ __all__ = ["draw_mesh"]
 
 
 def draw_mesh(image: np.ndarray, vertices_px: np.ndarray, triangles: np.ndarray,
-              fixed: np.ndarray | None = None) -> np.ndarray:
+              fixed: np.ndarray | None = None, supersample: bool = True) -> np.ndarray:
     """The image with the mesh's edges and vertices drawn on it.
 
     Parameters
@@ -22,21 +22,26 @@ def draw_mesh(image: np.ndarray, vertices_px: np.ndarray, triangles: np.ndarray,
         The mesh.
     fixed : (V,) bool array, optional
         Vertices that never move (the guard ring), drawn in another colour.
+    supersample : bool, optional
+        Draw an image under 1200 px at twice its size, for thinner, smoother lines (the result is then
+        twice the size). False draws at the image's own size, about four times faster: for live display.
 
     Returns
     -------
-    (H, W, 3) uint8 array
+    (H, W, 3) or (2H, 2W, 3) uint8 array
         A new RGB image; the input is unchanged.
     """
     height, width = image.shape[:2]
     # Draw at twice the size for thin, smooth lines on small images.
-    scale = 2 if max(width, height) < 1200 else 1
-    canvas = cv2.resize(image, (width * scale, height * scale), interpolation=cv2.INTER_LINEAR)
+    scale = 2 if supersample and max(width, height) < 1200 else 1
+    canvas = (cv2.resize(image, (width * scale, height * scale), interpolation=cv2.INTER_LINEAR) if scale > 1
+              else np.array(image, dtype=np.uint8, copy=True))
     points = np.round(vertices_px * scale * 16).astype(np.int32)  # 4 bits of sub-pixel precision
-    edges = {tuple(sorted((int(a), int(b)))) for tri in triangles for a, b in zip(tri, np.roll(tri, -1), strict=True)}
-    for a, b in edges:
-        cv2.line(canvas, tuple(points[a]), tuple(points[b]), (60, 220, 90), 1, cv2.LINE_AA, shift=4)
+    tris = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    edges = np.unique(np.sort(np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]]), axis=1), axis=0)
+    # All edges in one call (a call per edge, and finding the edges in Python, took 9 of 12 ms at 512 px).
+    cv2.polylines(canvas, list(points[edges]), False, (60, 220, 90), 1, cv2.LINE_AA, shift=4)
     for index, point in enumerate(points):
         colour = (250, 170, 40) if fixed is not None and fixed[index] else (240, 40, 60)
-        cv2.circle(canvas, tuple(point), 2 * 16, colour, -1, cv2.LINE_AA, shift=4)
+        cv2.circle(canvas, tuple(point), scale * 16, colour, -1, cv2.LINE_AA, shift=4)
     return canvas
