@@ -216,6 +216,19 @@ def test_with_the_neural_voice_the_sound_starts_before_the_whole_sentence_exists
     assert "first sound after" in page.text_content("#status")
 
 
+def test_speak_uses_the_first_part_made_while_the_text_was_typed(page):
+    page.select_option("#voice", "espeak")
+    page.fill("#text", "今天天氣很好。")  # a paste-like input: the page asks for the first part at once
+    page.wait_for_function("() => { const s = window.imagetalk; return s.prepared !== null && "
+                           "s.prepared === s.preparedKey; }", timeout=20000)
+    result = _speak_and_wait(page, "今天天氣很好。")
+    assert result["marks"]["prepared"] is True and result["marks"]["server"] < 100, result["marks"]
+    assert result["duration"] > 1.0 and result["late"] == 0
+    # Switched off (for comparisons), Speak makes it all afresh.
+    page.evaluate("() => { window.imagetalk.prepare = false; }")
+    assert _speak_and_wait(page, "今天天氣很好。")["marks"]["prepared"] is False
+
+
 def test_bad_input_shows_a_readable_message(page, tmp_path):
     bad = tmp_path / "face.png"
     bad.write_text("not an image at all")

@@ -587,7 +587,7 @@
       samples: message.samples, streamBytes: message.stream ? Math.floor(message.stream.length * 3 / 4) : 0 });
     if (message.index === 0) {
       u.key = message.utt; u.voice = message.voice; u.marks.firstPart = arrived; u.marks.server = message.server_ms;
-      u.soundS = message.sound_s;
+      u.soundS = message.sound_s; u.marks.prepared = Boolean(message.prepared);
       state.info.sample_rates = { ...(state.info.sample_rates || {}), [$("voice").value]: message.sample_rate };
     }
     if (message.last) {
