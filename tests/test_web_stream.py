@@ -302,3 +302,15 @@ def test_preparing_refuses_what_speaking_refuses(client, sid):
     assert client.post(f"/api/s/{sid}/speak/prepare", json={"text": "hello", "voice": "espeak"}).status_code == 204
     refused = client.post(f"/api/s/{sid}/speak/stream", json={"text": "hello", "voice": "espeak"})
     assert refused.status_code == 400 and "Chinese" in refused.json()["error"]
+
+
+def test_one_first_part_at_a_time_is_made_per_face(client, sid):
+    from imagetalk.web.app import StreamRequest, _Prepared
+
+    session = client.app.state.sessions.get(sid)
+    busy = _Prepared(StreamRequest(text="你好"), session.face, {})  # made by another request, not ready yet
+    session.prepared = busy
+    refused = client.post(f"/api/s/{sid}/speak/prepare", json={"text": "您好", "voice": "espeak"})
+    assert refused.status_code == 429 and "already being made" in refused.json()["error"]
+    busy.ready.set()  # done: the next is taken
+    assert client.post(f"/api/s/{sid}/speak/prepare", json={"text": "您好", "voice": "espeak"}).status_code == 204

@@ -526,6 +526,9 @@ def create_app(max_sessions: int = 8, idle_s: float = 30 * 60) -> FastAPI:
         session, settings = speaking(session_id, request)
         prepared = _Prepared(request, session.face, _own_expressions(session, request))
         with session.lock:
+            if session.prepared is not None and not session.prepared.ready.is_set():
+                # The page sends one at a time; more would only queue on the voice, delaying everyone's Speak.
+                raise WebError(429, "a first part is already being made for this face; send the next when it is done")
             session.prepared = prepared  # a newer text replaces an older one
         try:
             prepared.utterance, prepared.first = begin_utterance(session, request, settings, time.perf_counter())
