@@ -85,10 +85,6 @@ def _percentile(values: list[float], fraction: float) -> float:
     return ordered[min(len(ordered) - 1, round(fraction * (len(ordered) - 1)))]
 
 
-def _row(name: str, values: list[float], extra: str = "") -> str:
-    return f"| {name} | {statistics.median(values):.0f} ms | {_percentile(values, 0.9):.0f} ms |{extra}"
-
-
 def _server(client: httpx.Client, sid: str, runs: int) -> None:
     def ping() -> tuple[float, float, float]:
         start = time.perf_counter()

@@ -44,7 +44,7 @@ from imagetalk.face.mask import signed_areas
 from imagetalk.types import EmotionSegment, ExpressionPool, MouthKey, Speech, Timeline
 from imagetalk.web.codec import encode_stream, sniff_image, wav_bytes
 from imagetalk.web.sessions import Session, SessionStore, Utterance
-from imagetalk.web.streaming import StreamedUtterance
+from imagetalk.web.streaming import StreamedUtterance, no_frames
 
 __all__ = ["create_app", "serve", "MAX_UPLOAD_BYTES", "MAX_IMAGE_SIDE", "MAX_TEXT_CHARS"]
 
@@ -201,13 +201,9 @@ class _Prepared:
                 and all(now[name] is self.expressions[name] for name in now))
 
 
-def _no_frames(_time_s: float) -> np.ndarray:
-    raise RuntimeError("the web app draws frames in the browser")
-
-
 def _stream(session: Session, poser: pipeline.Poser, speech, timeline: Timeline) -> bytes:
     # A Video without a renderer: only its offsets are needed, and they come from the pipeline's own pose_at.
-    video = pipeline.Video(speech, timeline, FPS, _no_frames, functools.partial(pipeline.pose_at, poser, timeline),
+    video = pipeline.Video(speech, timeline, FPS, no_frames, functools.partial(pipeline.pose_at, poser, timeline),
                            session.face)
     return encode_stream(video.offsets(), FPS)
 

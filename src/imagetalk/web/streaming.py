@@ -261,7 +261,7 @@ class StreamedUtterance:
         speech = self._padded(final)
         timeline = pipeline.animate(speech, self._settings, self._seed)
         fps = self._settings.fps
-        video = pipeline.Video(speech, timeline, fps, _no_frames, lambda t: pipeline.pose_at(self._poser, timeline, t),
+        video = pipeline.Video(speech, timeline, fps, no_frames, lambda t: pipeline.pose_at(self._poser, timeline, t),
                                self._poser.face)
         frames = video.n_frames
         if self._sent.timeline is None:
@@ -304,5 +304,6 @@ class StreamedUtterance:
         return message
 
 
-def _no_frames(_time_s: float) -> np.ndarray:
+def no_frames(_time_s: float) -> np.ndarray:
+    """The frame function of a ``pipeline.Video`` that is only posed on the server (the page draws it)."""
     raise RuntimeError("the web app draws frames in the browser")

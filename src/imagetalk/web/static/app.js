@@ -13,7 +13,7 @@
     info: null, sid: null, width: 0, height: 0, scale: 1,
     neutral: null, preview: null, box: null, angle: 0, undo: 0,
     idle: null, idleStart: 0, speech: null, speaking: false, lastUtt: null, utt: null, timing: null,
-    whole: false, drawWhileWaiting: false, prepare: true, // switches for comparisons (benchmarks/bench_web.py)
+    whole: false, prepare: true, // switches for comparisons (benchmarks/bench_web.py)
     preparedKey: null, prepared: null, // the body of the first part the server is making or has made
     from: null, fromTime: 0, jump: null, shown: null, frames: 0, drawnAt: 0,
     expr: null, exprName: "", dragging: null, renderer: null, image: null,
@@ -288,7 +288,7 @@
     // the server on the same machine, the voice needs, and holds up the next frame, the utterance's first
     // (benchmarks/bench_web.py).
     const waiting = state.utt && state.utt.active && !state.utt.playing;
-    if (waiting && !state.drawWhileWaiting && state.frames > 0) return;
+    if (waiting && state.frames > 0) return;
     // Drawn without a GPU, each frame costs most of a core (measured in headless Chromium: 1.9 cores at 30 fps),
     // which the voice on the same machine needs when Speak is pressed; the idle face moves slowly, so it is
     // drawn at 15 fps. Speech, editing and key frames are drawn at every frame the browser offers.
@@ -314,13 +314,14 @@
   }
 
   // For the latency figures: when the drawn lips first move away from where they were at Speak.
+  const lipIndices = () => mouthInfo.inner.concat(mouthInfo.outer);
+  const lipsOf = (pos) => (pos ? lipIndices().map((i) => [pos[2 * i], pos[2 * i + 1]]) : null);
   function noteMouth(now, pos) {
-    const lips = mouthInfo.inner.concat(mouthInfo.outer);
-    state.lips = lips.map((i) => [pos[2 * i], pos[2 * i + 1]]); // as last drawn: where Speak finds them
     const u = state.utt;
     if (!u || u.marks.mouth !== undefined) return;
-    if (!u.lipsAtStart) { u.lipsAtStart = state.lips; return; }
+    if (!u.lipsAtStart) { u.lipsAtStart = lipsOf(pos); return; }
     if (!u.playing) return;
+    const lips = lipIndices();
     const moved = lips.some((i, k) => Math.hypot(pos[2 * i] - u.lipsAtStart[k][0], pos[2 * i + 1] - u.lipsAtStart[k][1]) > 0.5);
     if (moved) { u.marks.mouth = Math.round(now - u.started); setTimeout(() => showProgress(u), 250); }
   }
@@ -377,7 +378,7 @@
   }
   let idleTimer = 0;
   // The face or a setting changed: a new idle loop, and the text's first part made again.
-  const reloadIdle = () => {
+  const afterChange = () => {
     clearTimeout(idleTimer); idleTimer = setTimeout(() => loadIdle().catch(() => {}), 150);
     state.preparedKey = null; schedulePrepare();
   };
@@ -577,7 +578,6 @@
     if (message.type !== "part") return;
     const arrived = Math.round(performance.now() - u.started);
     if (message.stream) placeFrames(u, await decodeStream(message.stream), message.from_frame);
-    if (message.index === 0) u.marks.decoded = Math.round(performance.now() - u.started);
     const pcm = wavSamples(fromBase64(message.audio));
     if (!u.active) return;
     schedulePart(u, message, pcm);
@@ -604,7 +604,6 @@
     let text = "";
     for (;;) {
       const { value, done } = await reader.read();
-      if (value && state.utt && state.utt.marks.chunk === undefined) state.utt.marks.chunk = Math.round(performance.now() - state.utt.started);
       if (value) text += decoder.decode(value, { stream: true });
       for (let nl = text.indexOf("\n"); nl >= 0; nl = text.indexOf("\n")) {
         const line = text.slice(0, nl);
@@ -624,7 +623,7 @@
     stopUtterance(state.utt, started); // Speak while speaking starts afresh
     const ctx = audioContext(voiceRate()); // while the key press or click still counts as the user's gesture
     const u = newUtterance(started, ctx);
-    u.lipsAtStart = state.lips; // the lips as drawn at the click, for the latency mark
+    u.lipsAtStart = lipsOf(posHolder.v); // the lips as last drawn, at the click, for the latency mark
     state.utt = u; state.timing = u.marks;
     // Nothing on the page changes at the click: without a GPU every repaint holds up the next frames, and the
     // first sound follows in about a tenth of a second. Only a slow answer is announced.
@@ -715,7 +714,7 @@
     inFlight = true;
     try {
       const body = await (await postJSON(`/api/s/${state.sid}/mask/${request.kind}`, request.body)).json();
-      if (request.body.commit) { applyMask(body); reloadIdle(); } else if (state.dragging) {
+      if (request.body.commit) { applyMask(body); afterChange(); } else if (state.dragging) {
         state.preview = Float32Array.from(body.vertices.flat());
         if (body.box) state.previewBox = body.box;
       }
@@ -802,7 +801,7 @@
     for (let i = 0; i < state.expr.length; i += 2) vertices.push([state.expr[i], state.expr[i + 1]]);
     const body = await (await postJSON(`/api/s/${state.sid}/expression/${encodeURIComponent(state.exprName)}`, { vertices })).json();
     state.expr = Float32Array.from(body.vertices.flat());
-    showPool(body.pool); reloadIdle();
+    showPool(body.pool); afterChange();
     say(`saved “${body.name}” into your expression pool; speech now uses it`);
   }
 
@@ -830,7 +829,7 @@
       if (e.key === "Enter" && !e.shiftKey && !e.isComposing && e.keyCode !== 229) { e.preventDefault(); speak(); }
     });
     for (const id of ["voice", "emotion", "strength", "coarticulation", "blink", "head", "jitter"]) {
-      $(id).addEventListener("change", reloadIdle);
+      $(id).addEventListener("change", afterChange);
     }
     $("rate").addEventListener("change", schedulePrepare);
     // While an input method composes, the text is not final yet: wait for the composition's end.
@@ -848,20 +847,20 @@
         download(blob, "imagetalk.mp4"); say(`video downloaded (${(blob.size / 1024).toFixed(0)} kB)`);
       } catch (_) { say(""); }
     });
-    $("undo").addEventListener("click", async () => { try { applyMask(await (await api(`/api/s/${state.sid}/mask/undo`, { method: "POST" })).json()); reloadIdle(); } catch (_) { /* shown */ } });
-    $("reset").addEventListener("click", async () => { try { applyMask(await (await api(`/api/s/${state.sid}/mask/reset`, { method: "POST" })).json()); reloadIdle(); } catch (_) { /* shown */ } });
+    $("undo").addEventListener("click", async () => { try { applyMask(await (await api(`/api/s/${state.sid}/mask/undo`, { method: "POST" })).json()); afterChange(); } catch (_) { /* shown */ } });
+    $("reset").addEventListener("click", async () => { try { applyMask(await (await api(`/api/s/${state.sid}/mask/reset`, { method: "POST" })).json()); afterChange(); } catch (_) { /* shown */ } });
     $("save-mask").addEventListener("click", async () => { try { download(await (await api(`/api/s/${state.sid}/mask.json`)).blob(), "face.mask.json"); } catch (_) { /* shown */ } });
     $("mask-file").addEventListener("change", async (e) => {
       const file = e.target.files[0]; e.target.value = "";
       if (!file || !state.sid) return;
       const form = new FormData(); form.append("file", file);
-      try { applyMask(await (await api(`/api/s/${state.sid}/mask.json`, { method: "POST", body: form })).json()); clearError(); say(`mask loaded from ${file.name}`); reloadIdle(); } catch (_) { /* shown */ }
+      try { applyMask(await (await api(`/api/s/${state.sid}/mask.json`, { method: "POST", body: form })).json()); clearError(); say(`mask loaded from ${file.name}`); afterChange(); } catch (_) { /* shown */ }
     });
     $("edit-expr").addEventListener("change", () => showExpression().catch(() => {}));
     $("expr-name").addEventListener("change", () => showExpression().catch(() => {}));
     $("save-expr").addEventListener("click", () => saveExpression().catch(() => {}));
     $("forget-expr").addEventListener("click", async () => {
-      try { showPool((await (await api(`/api/s/${state.sid}/expression/${encodeURIComponent(state.exprName)}`, { method: "DELETE" })).json()).pool); await showExpression(); reloadIdle(); } catch (_) { /* shown */ }
+      try { showPool((await (await api(`/api/s/${state.sid}/expression/${encodeURIComponent(state.exprName)}`, { method: "DELETE" })).json()).pool); await showExpression(); afterChange(); } catch (_) { /* shown */ }
     });
     $("download-pool").addEventListener("click", async () => { try { download(await (await api(`/api/s/${state.sid}/pool.json`)).blob(), "my_expressions.json"); } catch (_) { /* shown */ } });
     const overlay = $("overlay");
