@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import socket
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -56,3 +60,29 @@ def client():
 
     with TestClient(create_app(max_sessions=4)) as test_client:
         yield test_client
+
+
+@pytest.fixture(scope="session")
+def serving():
+    """Run an app as a real server on 127.0.0.1 (uvicorn, in a thread): ``with serving(app) as url: ...``."""
+    uvicorn = pytest.importorskip("uvicorn")
+
+    @contextlib.contextmanager
+    def run(app):
+        with socket.socket() as probe:
+            probe.bind(("127.0.0.1", 0))
+            port = probe.getsockname()[1]
+        server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+        thread = threading.Thread(target=server.run, daemon=True)
+        thread.start()
+        deadline = time.monotonic() + 20
+        while not server.started:
+            assert time.monotonic() < deadline, "the server did not start"
+            time.sleep(0.05)
+        try:
+            yield f"http://127.0.0.1:{port}"
+        finally:
+            server.should_exit = True
+            thread.join(10)
+
+    return run

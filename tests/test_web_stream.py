@@ -6,9 +6,7 @@ from __future__ import annotations
 import base64
 import io
 import json
-import socket
 import statistics
-import threading
 import time
 import wave
 
@@ -195,28 +193,14 @@ def test_first_change_is_where_the_pose_first_differs(astronaut):
 
 
 @pytest.fixture(scope="module")
-def live_server():
-    pytest.importorskip("uvicorn")
-    import uvicorn
-
+def live_server(serving):
     try:
         pipeline.speak("你好", "neural")
     except Exception as error:  # noqa: BLE001 - no models (no network): nothing to time
         pytest.skip(f"the neural voice is not available: {error}")
     warm_up()
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
-    server = uvicorn.Server(uvicorn.Config(create_app(), host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not server.started:
-        assert time.monotonic() < deadline, "the server did not start"
-        time.sleep(0.05)
-    yield f"http://127.0.0.1:{port}"
-    server.should_exit = True
-    thread.join(10)
+    with serving(create_app()) as url:
+        yield url
 
 
 @pytest.mark.slow
