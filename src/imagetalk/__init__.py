@@ -6,10 +6,36 @@ capability" (National Taiwan University, 1998).
 
 >>> import imagetalk  # doctest: +SKIP
 >>> imagetalk.say("face.jpg", "你好，我是孫中山。").save("hello.mp4")  # doctest: +SKIP
+
+The public names come from :mod:`imagetalk.pipeline`, which needs numba, OpenCV, PyAV
+and LiteRT; they are loaded on first use (PEP 562), so ``import imagetalk`` and the
+light stages (``imagetalk.text``) cost only what they use.
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
 from imagetalk.errors import ImageTalkError
-from imagetalk.pipeline import Face, Settings, Video, animate, fit_face, read_face, say, speak
+
+if TYPE_CHECKING:  # for type checkers and editors; at run time see __getattr__
+    from imagetalk.pipeline import Face, Settings, Video, animate, fit_face, read_face, say, speak
 
 __all__ = ["say", "speak", "animate", "fit_face", "read_face", "Face", "Settings", "Video", "ImageTalkError"]
 __version__ = "0.1.0"
+
+_FROM_PIPELINE = frozenset(__all__) - {"ImageTalkError"}
+
+
+def __getattr__(name: str) -> object:
+    if name in _FROM_PIPELINE:
+        from imagetalk import pipeline
+
+        value = getattr(pipeline, name)
+        globals()[name] = value  # later look-ups skip this function
+        return value
+    raise AttributeError(f"module 'imagetalk' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
