@@ -20,21 +20,14 @@ from __future__ import annotations
 
 import functools
 
+from imagetalk.text.words import is_word
+
 __all__ = ["apply_sandhi"]
 
 _NUM_CHARS = set("零〇一二兩两三四五六七八九十百千万萬亿億兆")
 _BIG_UNITS = set("百千万萬亿億")
 # Words ending in 一 that are determiners, not numerals: 这一天 zhe4 yi4 tian1.
 _DET_YI = {"这一", "那一", "每一", "哪一", "同一", "另一", "其一", "任一"}
-
-
-@functools.lru_cache(maxsize=1)
-def _jieba_freq():
-    import jieba
-
-    jieba.setLogLevel(60)
-    jieba.initialize()
-    return jieba.dt.FREQ
 
 
 def _tone(r: str) -> str:
@@ -111,11 +104,10 @@ def _three_three(spoken: list[str], idx: list[int]) -> None:
 def _word_sandhi(chars: list[str], spoken: list[str], idx: list[int]) -> None:
     """Third-tone sandhi inside one word, following its internal structure."""
     if len(idx) == 3:
-        freq = _jieba_freq()
         left = chars[idx[0]] + chars[idx[1]]
         right = chars[idx[1]] + chars[idx[2]]
         # 1+2 (小|老虎) when only the right pair is a word; else 2+1 (展览|馆).
-        if freq.get(right, 0) > 0 and not freq.get(left, 0) > 0:
+        if is_word(right) and not is_word(left):
             _three_three(spoken, idx[1:])
             _three_three(spoken, idx[:2])
             return

@@ -5,8 +5,8 @@ so the original characters stay for display); read numbers, dates, times, money
 and phone numbers as Chinese characters; convert each run of Han characters to
 Simplified with OpenCC ``tw2s`` one character for one character; choose each
 character's reading (:mod:`imagetalk.text.polyphone`, restricted to the readings of
-the original character); cut words with jieba; join r-suffixes (玩兒 -> wanr2);
-spell acronyms letter by letter; apply tone sandhi per clause
+the original character); cut words as jieba does (:mod:`imagetalk.text.words`); join
+r-suffixes (玩兒 -> wanr2); spell acronyms letter by letter; apply tone sandhi per clause
 (:mod:`imagetalk.text.sandhi`); turn punctuation into pauses.
 """
 
@@ -25,6 +25,7 @@ from imagetalk.text.normalize import spell_numbers
 from imagetalk.text.polyphone import prefetch, read_run
 from imagetalk.text.readings import LETTER_READINGS, syllable_parts
 from imagetalk.text.sandhi import apply_sandhi
+from imagetalk.text.words import cut as cut_words
 from imagetalk.types import Item, Pause, Syllable
 
 __all__ = [
@@ -176,15 +177,6 @@ def _convert_1to1(run: str, config: str) -> str:
     return "".join(c if len(c := cc.convert(ch)) == 1 else ch for ch in run)
 
 
-@functools.lru_cache(maxsize=1)
-def _jieba():
-    import jieba
-
-    jieba.setLogLevel(60)
-    jieba.initialize()
-    return jieba
-
-
 # One syllable of a Han run: (token indices it covers, citation reading, word number
 # in the run, word start, word end).
 _PlanSyl = tuple[tuple[int, ...], str, int, int, int]
@@ -201,7 +193,7 @@ def _run_plan(original: str, use_g2pm: bool) -> tuple[str, tuple[_PlanSyl, ...],
     plan: list[list] = []
     unknown: list[int] = []
     pos = 0
-    for w, word in enumerate(_jieba().lcut(simplified, HMM=False)):
+    for w, word in enumerate(cut_words(simplified)):
         end = pos + len(word)
         for i in range(pos, end):
             reading = readings[i]
