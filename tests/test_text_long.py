@@ -114,7 +114,8 @@ def test_model_is_asked_once_per_chunk_and_only_about_polyphones(monkeypatch):
     to_items("我看了書，他還在睡覺。中華人民共和國萬歲！")
     assert len(calls) == 1  # one batch for the whole chunk
     runs, positions = calls[0]
-    assert runs == ["我看了书", "他还在睡觉", "中华人民共和国万岁"]
+    # 中华人民共和国万岁 is all dictionary phrases: nothing for the model to decide, not asked.
+    assert runs == ["我看了书", "他还在睡觉"]
     for run, pos in zip(runs, positions, strict=True):
         assert pos and all(len(polyphone.allowed_readings(run[i])) > 1 for i in pos)
     to_items("我看了書，他還在睡覺。")  # already asked: nothing more

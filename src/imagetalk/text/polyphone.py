@@ -9,7 +9,8 @@ Order of authority, strongest first:
    benchmark's training split, for polyphonic characters (more than one reading for
    the original character) that no phrase, override or context rule decides (the
    hybrid rule; ``use_g2pm=False`` turns it off). It reads each Han run as a sentence;
-   :func:`prefetch` runs it on many runs in one batch, and its answers are cached;
+   :func:`prefetch` runs it on many runs in one batch, and its answers are cached. The
+   model (and numpy) is loaded only when a run has such a polyphone: 你好 needs none;
 4. pypinyin's single-character default.
 
 Whatever wins must be a reading the *original* character can have (乾 -> 干 must
@@ -27,7 +28,6 @@ from importlib import resources
 from pypinyin import Style, lazy_pinyin, pinyin
 from pypinyin.seg.simpleseg import seg as _pypinyin_seg
 
-from imagetalk.text.g2pm import polyphone_model
 from imagetalk.text.readings import is_syllable
 
 __all__ = ["allowed_readings", "read_run", "overrides", "prefetch"]
@@ -79,15 +79,24 @@ _ANSWERS_MAX = 4096
 _ANSWERS_LOCK = threading.Lock()
 
 
-def prefetch(runs: Iterable[str]) -> None:
-    """Ask the polyphone model about every run not asked yet, in one batch.
+def prefetch(runs: Iterable[tuple[str, str]]) -> None:
+    """Ask the polyphone model, in one batch, about every run that will need it.
 
     Parameters
     ----------
-    runs : iterable of str
-        Han runs in Simplified characters. Runs without a character the model
-        decides cost nothing.
+    runs : iterable of (str, str)
+        Han runs, Simplified and as typed. Runs whose polyphones the dictionary,
+        the overrides and the rules all decide cost nothing, and need no model.
     """
+    todo = [s for s, o in dict.fromkeys(runs) if _model_positions(s, o)]
+    if todo:
+        _ask(todo)
+
+
+def _ask(runs: list[str]) -> None:
+    """Run the model on the runs not asked yet and keep its answers."""
+    from imagetalk.text.g2pm import polyphone_model
+
     model = polyphone_model()
     poly = model.polyphones
     with _ANSWERS_LOCK:
@@ -110,10 +119,57 @@ def _model_answers(simplified: str) -> tuple[tuple[str, ...], ...]:
     with _ANSWERS_LOCK:
         answers = _ANSWERS.get(simplified)
     if answers is None:
-        prefetch([simplified])
+        _ask([simplified])
         with _ANSWERS_LOCK:
             answers = _ANSWERS.get(simplified)
     return answers or ((),) * len(simplified)
+
+
+@functools.lru_cache(maxsize=4096)
+def _dictionary_pass(simplified: str) -> tuple[tuple[str, ...], tuple[bool, ...]]:
+    """Readings from the phrase dictionary, the overrides and the context rules, and
+    which characters these decided (inside a multi-character phrase, an override or a
+    rule). Cached: :func:`prefetch` and :func:`read_run` ask for the same runs."""
+    n = len(simplified)
+    out = [""] * n
+    decided = [False] * n
+    pos = 0
+    for word in _pypinyin_seg(simplified):
+        readings = _word_readings(word)
+        for k, r in enumerate(readings):
+            if pos + k < n:
+                out[pos + k] = r.replace("ü", "v") if r[-1:].isdigit() else ""
+                decided[pos + k] = len(word) > 1
+        pos += len(word)
+
+    table = overrides()
+    lengths = _override_lengths()
+    i = 0
+    while i < n:
+        for length in lengths:
+            parts = table.get(simplified[i : i + length]) if i + length <= n else None
+            if parts:
+                for k, r in enumerate(parts):
+                    if r != "-":
+                        out[i + k] = r
+                    decided[i + k] = True
+                i += length
+                break
+        else:
+            i += 1
+
+    for i in _context_rules(simplified, out, decided):
+        decided[i] = True
+    return tuple(out), tuple(decided)
+
+
+def _model_positions(simplified: str, original: str) -> list[int]:
+    """The characters the model is to decide: polyphonic in the original, not decided
+    by the dictionary pass, and not a clause-final neutral particle (吧 ba5, 呢 ne5)."""
+    out, decided = _dictionary_pass(simplified)
+    n = len(simplified)
+    return [i for i in range(n) if not decided[i] and len(allowed_readings(original[i])) > 1
+            and not (i == n - 1 and out[i].endswith("5"))]  # fmt: skip
 
 
 def read_run(simplified: str, original: str, use_g2pm: bool = True) -> list[str]:
@@ -134,49 +190,17 @@ def read_run(simplified: str, original: str, use_g2pm: bool = True) -> list[str]
     list of str
         One reading per character, ``""`` for characters without any.
     """
-    n = len(simplified)
-    out = [""] * n
-    in_phrase = [False] * n
-    pos = 0
-    for word in _pypinyin_seg(simplified):
-        readings = _word_readings(word)
-        for k, r in enumerate(readings):
-            if pos + k < n:
-                out[pos + k] = r.replace("ü", "v") if r[-1:].isdigit() else ""
-                in_phrase[pos + k] = len(word) > 1
-        pos += len(word)
+    readings, _ = _dictionary_pass(simplified)
+    out = list(readings)
 
-    table = overrides()
-    lengths = _override_lengths()
-    i = 0
-    while i < n:
-        for length in lengths:
-            parts = table.get(simplified[i : i + length]) if i + length <= n else None
-            if parts:
-                for k, r in enumerate(parts):
-                    if r != "-":
-                        out[i + k] = r
-                    in_phrase[i + k] = True
-                i += length
-                break
-        else:
-            i += 1
-
-    ruled = _context_rules(simplified, out, in_phrase)
-
-    if use_g2pm and not polyphone_model().polyphones.isdisjoint(simplified):
+    positions = _model_positions(simplified, original) if use_g2pm else []
+    if positions:
         # Hybrid: pypinyin keeps every character inside a multi-character phrase, an
         # override or a context rule; the model decides only the remaining polyphones
         # (more than one reading for the original character), with its best reading
         # that the original character can have.
-        for i in ruled:
-            in_phrase[i] = True
         answers = _model_answers(simplified)
-        for i in range(n):
-            if in_phrase[i] or not answers[i] or len(allowed_readings(original[i])) < 2:
-                continue
-            if i == n - 1 and out[i].endswith("5"):
-                continue  # clause-final particle: 吧 ba5, 呢 ne5
+        for i in positions:
             best = next((r for r in answers[i] if _ok(original[i], r)), None)
             if best is not None:
                 out[i] = best
@@ -193,7 +217,6 @@ def read_run(simplified: str, original: str, use_g2pm: bool = True) -> list[str]
     return out
 
 
-@functools.lru_cache(maxsize=65536)
 def _word_readings(word: str) -> tuple[str, ...]:
     """pypinyin's readings of one phrase-matched word; cached, words repeat a lot."""
     readings = lazy_pinyin(word, **_KW)

@@ -300,7 +300,7 @@ def _clauses(tokens: list[_Token], state: dict, use_g2pm: bool, skipped: list[st
     word = state["word"]
     n = len(tokens)
     if use_g2pm:
-        prefetch(_simplified(run) for run in _han_runs(tokens))  # one model batch per chunk
+        prefetch((_simplified(run), run) for run in _han_runs(tokens))  # one model batch per chunk
     i = 0
     while i < n:
         tok = tokens[i]
