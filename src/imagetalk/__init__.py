@@ -14,6 +14,7 @@ light stages (``imagetalk.text``) cost only what they use.
 
 from __future__ import annotations
 
+import importlib
 from typing import TYPE_CHECKING
 
 from imagetalk.errors import ImageTalkError
@@ -25,6 +26,13 @@ __all__ = ["say", "speak", "animate", "fit_face", "read_face", "Face", "Settings
 __version__ = "0.1.0"
 
 _FROM_PIPELINE = frozenset(__all__) - {"ImageTalkError"}
+
+# The function animate shares its name with the subpackage imagetalk.animate, whose first import
+# binds the package's attribute to the module. Import that (empty) subpackage now and drop the
+# binding, so that imagetalk.animate is the function, as it was when this file imported the
+# pipeline eagerly.
+importlib.import_module("imagetalk.animate")
+del globals()["animate"]
 
 
 def __getattr__(name: str) -> object:
