@@ -18,6 +18,7 @@ with jieba itself, compared item by item (pinyin, spoken tone, word), and the ac
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import shutil
 import statistics
@@ -132,6 +133,7 @@ def words_check(limit: int | None) -> None:
     from imagetalk.types import Syllable
 
     assert not words._jieba_loaded(), "jieba must not be loaded yet"
+    logging.getLogger("imagetalk.text").setLevel(logging.ERROR)  # CPP's two unknown characters, once a pass
     sentences = []
     for path in (bench_text.EVERYDAY, bench_text.POLYPHONES):
         sentences += [ln.split("\t")[0].replace("\u2581", "") for ln in path.read_text(encoding="utf-8").splitlines()
