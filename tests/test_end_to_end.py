@@ -119,15 +119,15 @@ def test_pixels_far_from_the_face_do_not_change(spoken, astronaut):
 
 def test_frames_are_reproducible_for_a_seed(astronaut):
     import imagetalk
-    from imagetalk.pipeline import Settings, animate, renderer
+    from imagetalk.pipeline import FaceView, Settings, animate
 
     face = imagetalk.fit_face(astronaut)
     video = imagetalk.say(face, "你好", Settings(), seed=4)
-    again = renderer(face, video.timeline, Settings())
-    other = renderer(face, animate(video.speech, Settings(), seed=5), Settings())
+    view = FaceView.of(face)  # another view of the same face: the frames are a function of the timeline alone
+    other = animate(video.speech, Settings(), seed=5)
     for time_s in (0.3, 0.5, 0.9):
-        assert np.array_equal(video.frame_at(time_s), again(time_s))
-    assert not np.array_equal(video.frame_at(0.5), other(0.5))
+        assert np.array_equal(video.frame_at(time_s), view.frame(video.timeline, time_s))
+    assert not np.array_equal(video.frame_at(0.5), view.frame(other, 0.5))
 
 
 def test_python_api_says_in_a_few_lines(tmp_path, astronaut):

@@ -52,7 +52,7 @@ def mouth_box(player):
     """The mouth's bounding box on the window, in window pixels, with a margin."""
     face = player._face
     width, height = player.frame_size
-    groups = [player._poser.lip_pairs.ravel()]
+    groups = [player._view.poser.lip_pairs.ravel()]
     lips = face.mask.vertices_px[np.concatenate(groups)] * [width / face.image.shape[1], height / face.image.shape[0]]
     (x0, y0), (x1, y1) = lips.min(axis=0) - 4, lips.max(axis=0) + 4
     return int(x0), int(y0), int(x1), int(y1)
@@ -96,18 +96,13 @@ def test_mouth_moves_while_speaking_and_rests_after(face_path):
 
 def test_frame_follows_audio_position(face_path, monkeypatch):
     calls: list[float] = []
-    real = pipeline.renderer
+    real = pipeline.FaceView.pose
 
-    def recording(face, timeline, settings):
-        frame_at = real(face, timeline, settings)
+    def recording(view, timeline, time_s):
+        calls.append(time_s)
+        return real(view, timeline, time_s)
 
-        def wrapped(time_s):
-            calls.append(time_s)
-            return frame_at(time_s)
-
-        return wrapped
-
-    monkeypatch.setattr(pipeline, "renderer", recording)
+    monkeypatch.setattr(pipeline.FaceView, "pose", recording)
     clock = FakeClock()
     with live.LivePlayer([face_path], STILL, headless=True, clock=clock, threaded=False, stream=fake_stream,
                          warm=False, audio=False) as player:
@@ -152,11 +147,11 @@ def test_idle_is_seamless_across_chunks(face_path):
                          audio=False, threaded=False) as player:
         clock.now += 89.0  # near the end of the first idle chunk
         player.step()
-        before = pipeline.pose_at(player._poser, player._timeline, player._now() + 0.5)
+        before = player._view.pose(player._timeline, player._now() + 0.5)
         clock.now += 2.0  # past the margin: the idle timeline is extended
         player.step()
         assert player._idle.duration_s > 120
-        after = pipeline.pose_at(player._poser, player._timeline, player._now() - 1.5)
+        after = player._view.pose(player._timeline, player._now() - 1.5)
         np.testing.assert_allclose(before, after, atol=1e-9)
 
 

@@ -24,7 +24,6 @@ from imagetalk.speech import join_speech  # noqa: E402
 from imagetalk.types import Speech  # noqa: E402
 from imagetalk.web.app import LEAD_S, TAIL_S, create_app, warm_up  # noqa: E402
 from imagetalk.web.codec import decode_stream, encode_stream  # noqa: E402
-from imagetalk.web.streaming import first_change_s  # noqa: E402
 
 MASK = load_talk_mask()
 CLAUSES = "你好，我是孫中山。歡迎來到台灣。"
@@ -68,9 +67,8 @@ def _assemble(messages: list[dict]) -> np.ndarray:
 
 def _whole_frames(session, speech: Speech, timeline) -> np.ndarray:
     """The vertex stream of the whole utterance in one go, as the whole-sentence ``/speak`` makes it."""
-    poser = session.poser
-    video = pipeline.Video(speech, timeline, 30, None, lambda t: pipeline.pose_at(poser, timeline, t), session.face)
-    return decode_stream(encode_stream(list(video.offsets()), 30))[1]
+    video = pipeline.Video(session.face, speech, timeline, 30)
+    return decode_stream(encode_stream(list(pipeline.offsets(video, session.view)), 30))[1]
 
 
 @pytest.mark.parametrize("settings", [{"jitter": 1.0}, {"emotion": "happy", "strength": 0.8, "head": 2.0,
@@ -173,20 +171,20 @@ def test_a_long_text_is_merged_into_fewer_parts_once_the_page_has_plenty_to_play
 
 def test_first_change_is_where_the_pose_first_differs(astronaut):
     face = pipeline.fit_face(astronaut)
-    poser = pipeline.Poser.for_face(face)
+    view = pipeline.FaceView.of(face)
     settings = pipeline.Settings(emotions=(("sad", 0.6),))
     voiced = list(pipeline.speak_stream(CLAUSES, "espeak"))
 
     old = pipeline.animate(pipeline.pad_speech(join_speech(voiced[:1]), LEAD_S, 0.0), settings, 9)
     new = pipeline.animate(pipeline.pad_speech(join_speech(voiced[:2]), LEAD_S, 0.0), settings, 9)
-    changed = first_change_s(old, new)
+    changed = pipeline.first_change_s(old, new)
     assert 0.0 < changed < old.duration_s
     times = np.arange(0.0, old.duration_s, 1 / 120)
-    differs = [t for t in times if np.abs(pipeline.pose_at(poser, old, t) - pipeline.pose_at(poser, new, t)).max() > 0]
+    differs = [t for t in times if np.abs(view.pose(old, t) - view.pose(new, t)).max() > 0]
     assert differs, "the next clause changes the end of the first one"
     assert changed <= differs[0], "conservative: never later than the first real change"
     assert differs[0] - changed < 0.5, "and not needlessly early"
-    assert first_change_s(old, old) == old.duration_s
+    assert pipeline.first_change_s(old, old) == old.duration_s
 
 
 # ---------------------------------------------------------------------------------------- a real server

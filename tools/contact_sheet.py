@@ -4,7 +4,7 @@
 
 One row per face (skimage's astronaut, matplotlib's Grace Hopper when
 matplotlib is installed, and the drawings in ../shared/data/faces), one
-column per expression. Mouth shapes go through ``imagetalk.pipeline.renderer``
+column per expression. Mouth shapes go through ``imagetalk.pipeline.FaceView``
 with a one-key timeline, exactly as a video frame would; the blink and the
 emotions, which the timeline cannot name, are posed directly with
 ``expression_to_image`` and drawn with ``MeshWarper`` (plus the same mouth
@@ -66,7 +66,7 @@ def _cell(face, label: str) -> np.ndarray:
         timeline = Timeline(1.0, (MouthKey(0.0, "rest"),), blinks_s=(0.47,))
     else:
         timeline = Timeline(1.0, (MouthKey(0.0, "rest"),), emotions=(EmotionSegment(-1.0, 2.0, label, 1.0),))
-    return pipeline.renderer(face, timeline, still)(0.5)
+    return pipeline.FaceView.of(face, still.size).frame(timeline, 0.5)
 
 
 def render_row(name: str, image: np.ndarray) -> tuple[np.ndarray, str]:

@@ -16,12 +16,13 @@ import functools
 import itertools
 import json
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from imagetalk.animate.algebra import concat, first_change_s, shift, shift_spans, since, with_mouth
 from imagetalk.animate.emotion import EMOTIONS, emotion_weights
 from imagetalk.animate.export import encode_params, params_json, timeline_from_json, timeline_to_json, visemes_tsv
 from imagetalk.animate.life import (
@@ -71,7 +72,8 @@ __all__ = [
     "Settings", "TimingRules", "LifeSettings", "Face", "Video", "EMOTIONS",
     "read_face", "fit_face", "load_talk_mask", "expression_pool",
     "speak", "speak_stream", "pad_speech", "lead_for", "speak_padded", "animate", "idle_timeline",
-    "Poser", "pose_at", "renderer", "say", "video_of", "replay", "load_timeline",
+    "Poser", "pose_at", "FaceView", "output_size", "frames", "offsets", "say", "video_of", "replay", "load_timeline",
+    "shift", "shift_spans", "concat", "with_mouth", "since", "first_change_s",
     "write_exports", "items_json", "reading_line", "save_mask", "save_preview",
 ]
 
@@ -147,45 +149,59 @@ class Face:
 
 @dataclass(frozen=True, eq=False)
 class Video:
-    """A talking face: sound, mouth timeline, and every frame as a function of time.
+    """A talking face as plain data: the face, its speech, its timeline and the frame rate.
+
+    Frames come from a :class:`FaceView` of the face (:func:`frames`); the methods below build one
+    view on first use and keep it, for a one-line Python API.
 
     Attributes
     ----------
+    face : Face
+        The fitted face being animated.
     speech : Speech
         Audio and the time span of every syllable.
     timeline : Timeline
-        The mouth key frames.
+        Everything that moves, on the speech's clock.
     fps : int
-        Frames per second for :meth:`frames` and :meth:`save`.
-    frame_at : callable
-        ``frame_at(time_s) -> (H, W, 3) uint8`` RGB frame.
-    pose_at : callable
-        ``pose_at(time_s) -> (V, 2)`` mask vertices in source-image pixels.
-    face : Face
-        The fitted face being animated.
+        Frames per second.
+    size : int or None
+        Long side of the frames in pixels; ``None`` keeps the image's size (at most 1920).
+    pool : ExpressionPool or None
+        The key-frame expressions; ``None`` for the packaged ones.
     """
 
+    face: Face
     speech: Speech
     timeline: Timeline
     fps: int
-    frame_at: Callable[[float], np.ndarray]
-    pose_at: Callable[[float], np.ndarray]
-    face: Face
+    size: int | None = None
+    pool: ExpressionPool | None = None
+
+    @functools.cached_property
+    def view(self) -> FaceView:
+        """The face's view at this video's size, built once."""
+        return FaceView.of(self.face, self.size, self.pool)
 
     @property
     def n_frames(self) -> int:
         """Frames needed to cover the whole utterance."""
         return frame_count(self.speech.duration_s, self.fps)
 
+    def frame_at(self, time_s: float) -> np.ndarray:
+        """The ``(H, W, 3)`` uint8 RGB frame at ``time_s``."""
+        return self.view.frame(self.timeline, time_s)
+
+    def pose_at(self, time_s: float) -> np.ndarray:
+        """Every mask vertex at ``time_s``, ``(V, 2)`` in source-image pixels."""
+        return self.view.pose(self.timeline, time_s)
+
     def frames(self) -> Iterator[np.ndarray]:
         """Every frame, in order."""
-        for index in range(self.n_frames):
-            yield self.frame_at(index / self.fps)
+        return frames(self, self.view)
 
     def offsets(self) -> Iterator[np.ndarray]:
         """Each frame's vertex positions minus the neutral ones, in source pixels."""
-        for index in range(self.n_frames):
-            yield self.pose_at(index / self.fps) - self.face.mask.vertices_px
+        return offsets(self, self.view)
 
     def save(self, path: str | os.PathLike[str], progress: bool = False) -> Path:
         """Write an MP4 with H.264 video and AAC audio (atomically)."""
@@ -289,7 +305,7 @@ def pad_speech(speech: Speech, lead_s: float = 0.25, tail_s: float = 0.35) -> Sp
     tail = round(tail_s * speech.sample_rate)
     audio = np.concatenate([np.zeros(lead, np.float32), np.asarray(speech.audio, np.float32),
                             np.zeros(tail, np.float32)])
-    return Speech(audio, speech.sample_rate, speech.items, _shifted(speech.spans_s, lead / speech.sample_rate),
+    return Speech(audio, speech.sample_rate, speech.items, shift_spans(speech.spans_s, lead / speech.sample_rate),
                   speech.voice)
 
 
@@ -302,10 +318,6 @@ def lead_for(speech: Speech, settings: Settings = Settings(), most_s: float = 0.
     (paper §4.1, rule 1), at most ``most_s``.
     """
     return min(most_s, shaping_lead_s(speech.items, speech.spans_s, settings.timing))
-
-
-def _shifted(spans: tuple[tuple[float, float], ...], shift_s: float) -> tuple[tuple[float, float], ...]:
-    return tuple((start + shift_s, end + shift_s) for start, end in spans)
 
 
 def speak_padded(text: str, voice: str = DEFAULT_VOICE, rate: float = 1.0, lead_s: float = 0.25,
@@ -336,7 +348,7 @@ def speak_padded(text: str, voice: str = DEFAULT_VOICE, rate: float = 1.0, lead_
             raise VoiceError(f"voice {voice!r} announced {sample_rate} Hz but spoke at {joined.sample_rate} Hz")
         spool.append(np.zeros(tail, np.float32))
         audio = spool.samples()
-    return Speech(audio, sample_rate, joined.items, _shifted(joined.spans_s, lead / sample_rate), joined.voice)
+    return Speech(audio, sample_rate, joined.items, shift_spans(joined.spans_s, lead / sample_rate), joined.voice)
 
 
 def animate(speech: Speech, settings: Settings = Settings(), seed: int = 0) -> Timeline:
@@ -375,7 +387,7 @@ def _sentence_emotions(speech: Speech, emotions: tuple[tuple[str, float], ...]) 
 
 @dataclass(frozen=True, eq=False)
 class Poser:
-    """What :func:`pose_at` needs to know about a face, computed once."""
+    """What a pose needs to know about a face, computed once (part of a :class:`FaceView`)."""
 
     face: Face
     pool: ExpressionPool
@@ -445,31 +457,90 @@ def pose_at(poser: Poser, timeline: Timeline, time_s: float) -> np.ndarray:
     return vertices
 
 
-def renderer(face: Face, timeline: Timeline, settings: Settings = Settings(), pool: ExpressionPool | None = None
-             ) -> Callable[[float], np.ndarray]:
-    """``frame_at(time_s)`` for one face and one timeline (``pool``: the expressions, packaged by default)."""
-    generic = load_talk_mask()
-    poser = Poser.for_face(face, pool)
+def output_size(face: Face, size: int | None = None) -> tuple[int, int]:
+    """``(width, height)`` of the frames: the long side ``size`` (the image's own, at most 1920, if ``None``), even."""
     height, width = face.image.shape[:2]
-    scale = 1.0
     long_side = max(width, height)
-    target = settings.size or min(long_side, _MAX_DEFAULT_SIDE)
-    if target != long_side:
-        scale = target / long_side
-    out_size = (max(2, round(width * scale / 2) * 2), max(2, round(height * scale / 2) * 2))
-    groups = generic.groups
-    face_renderer = FaceRenderer(
-        face.image, face.mask.vertices_px, face.mask.triangles,
-        inner_lip_upper=groups["inner_lip_upper"], inner_lip_lower=groups["inner_lip_lower"],
-        outer_lip_upper=groups["outer_lip_upper"], outer_lip_lower=groups["outer_lip_lower"],
-        eyes=[(groups["right_eye_upper"], groups["right_eye_lower"]),
-              (groups["left_eye_upper"], groups["left_eye_lower"])],
-        output_size=out_size)
+    target = size or min(long_side, _MAX_DEFAULT_SIDE)
+    scale = target / long_side if target != long_side else 1.0
+    return max(2, round(width * scale / 2) * 2), max(2, round(height * scale / 2) * 2)
 
-    def frame_at(time_s: float) -> np.ndarray:
-        return face_renderer.render(pose_at(poser, timeline, time_s))
 
-    return frame_at
+@dataclass(frozen=True, eq=False)
+class FaceView:
+    """One face, ready to be posed and drawn at one size: built once, used for any timeline.
+
+    A front end owns its clock and its timelines; it asks the view for the pose at a time and draws
+    it. Swapping timelines (a new utterance, an idle face) rebuilds nothing.
+
+    Attributes
+    ----------
+    face : Face
+    poser : Poser
+        The face's expressions and what posing needs, computed once.
+    size_px : (int, int)
+        ``(width, height)`` of the frames.
+
+    Examples
+    --------
+    >>> view = FaceView.of(face, size=512)  # doctest: +SKIP
+    >>> frame = view.render(view.pose(timeline, 1.25))  # doctest: +SKIP
+    """
+
+    face: Face
+    poser: Poser
+    size_px: tuple[int, int]
+
+    @classmethod
+    def of(cls, face: Face, size: int | None = None, pool: ExpressionPool | None = None) -> FaceView:
+        """The view of ``face``: frames of long side ``size``, the expressions ``pool`` (packaged if ``None``)."""
+        return cls(face, Poser.for_face(face, pool), output_size(face, size))
+
+    @functools.cached_property
+    def renderer(self) -> FaceRenderer:
+        """The face's renderer, made on first use: a view that is only posed (the web page) never makes one."""
+        groups = load_talk_mask().groups
+        mask = self.face.mask
+        return FaceRenderer(
+            self.face.image, mask.vertices_px, mask.triangles,
+            inner_lip_upper=groups["inner_lip_upper"], inner_lip_lower=groups["inner_lip_lower"],
+            outer_lip_upper=groups["outer_lip_upper"], outer_lip_lower=groups["outer_lip_lower"],
+            eyes=[(groups["right_eye_upper"], groups["right_eye_lower"]),
+                  (groups["left_eye_upper"], groups["left_eye_lower"])],
+            output_size=self.size_px)
+
+    def pose(self, timeline: Timeline, time_s: float) -> np.ndarray:
+        """Every mask vertex at ``time_s`` of ``timeline``, ``(V, 2)`` float in source-image pixels."""
+        return pose_at(self.poser, timeline, time_s)
+
+    def render(self, vertices_px: np.ndarray) -> np.ndarray:
+        """The face drawn with its mask at ``vertices_px``: an ``(H, W, 3)`` uint8 RGB frame of :attr:`size_px`."""
+        return self.renderer.render(vertices_px)
+
+    def frame(self, timeline: Timeline, time_s: float) -> np.ndarray:
+        """``render(pose(timeline, time_s))``."""
+        return self.renderer.render(pose_at(self.poser, timeline, time_s))
+
+    def lip_gap_px(self, vertices_px: np.ndarray) -> float:
+        """The widest gap between the inner lips, in source pixels (0 when they meet)."""
+        pairs = self.poser.lip_pairs
+        return float(np.linalg.norm(vertices_px[pairs[:, 1]] - vertices_px[pairs[:, 0]], axis=1).max())
+
+
+def frames(video: Video, view: FaceView | None = None) -> Iterator[np.ndarray]:
+    """Every frame of ``video``, in order, drawn by ``view`` (the video's own if ``None``)."""
+    view = view or video.view
+    for index in range(video.n_frames):
+        yield view.frame(video.timeline, index / video.fps)
+
+
+def offsets(video: Video, view: FaceView | None = None) -> Iterator[np.ndarray]:
+    """Each frame's vertex positions minus the neutral ones, in source pixels: what the web page and
+    the parameter stream carry instead of pixels."""
+    view = view or video.view
+    neutral = video.face.mask.vertices_px
+    for index in range(video.n_frames):
+        yield view.pose(video.timeline, index / video.fps) - neutral
 
 
 def say(image: str | os.PathLike[str] | np.ndarray | Face, text: str, settings: Settings = Settings(),
@@ -515,10 +586,8 @@ def say(image: str | os.PathLike[str] | np.ndarray | Face, text: str, settings: 
 
 def video_of(face: Face, speech: Speech, timeline: Timeline, settings: Settings = Settings(),
              pool: ExpressionPool | None = None) -> Video:
-    """Put a face, its speech and its timeline together into a :class:`Video`."""
-    poser = Poser.for_face(face, pool)
-    return Video(speech, timeline, settings.fps, renderer(face, timeline, settings, pool),
-                 functools.partial(pose_at, poser, timeline), face)
+    """Put a face, its speech and its timeline together into a :class:`Video` at the settings' fps and size."""
+    return Video(face, speech, timeline, settings.fps, settings.size, pool)
 
 
 def replay(face: Face, timeline: Timeline, settings: Settings = Settings(), pool: ExpressionPool | None = None

@@ -26,6 +26,8 @@ __all__ = ["LifeSettings", "add_life", "blink_times", "blink_weight", "head_curv
 _BLINK_CLOSE_S = 0.06  # lids close fast ...
 _BLINK_OPEN_S = 0.10  # ... and open more slowly; a blink lasts 100-200 ms (paper §5.4)
 _DOUBLE_BLINK_CHANCE = 0.15
+#: How long one blink acts on the lids, from its start.
+BLINK_S = _BLINK_CLOSE_S + _BLINK_OPEN_S
 HEAD_SAMPLE_HZ = 20.0
 #: How far the head moves at strength 1, as fractions of the face's half width.
 _YAW_SHIFT, _PITCH_SHIFT, _ROLL_RAD = 0.035, 0.025, 0.025

@@ -1,6 +1,6 @@
 """The live window: one still face, idle but alive, that speaks what is typed, with sound.
 
-Everything the face does is :func:`imagetalk.pipeline.renderer` of one
+Everything the face does is a :class:`imagetalk.pipeline.FaceView` pose of one
 *composite* timeline on one global clock (seconds since the player started):
 
 * blinks, the head pose curve and the perturbation come from
@@ -29,7 +29,6 @@ Esc quits. Lines typed in the terminal are spoken too.
 
 from __future__ import annotations
 
-import bisect
 import collections
 import contextlib
 import dataclasses
@@ -382,8 +381,7 @@ class LivePlayer:
         self._idle = pipeline.idle_timeline(_IDLE_CHUNK_S, self.settings, seed)
         self._dirty = True
         self._timeline: Timeline | None = None
-        self._frame_at: Callable[[float], np.ndarray] | None = None
-        self._poser: pipeline.Poser | None = None
+        self._view: pipeline.FaceView | None = None
         self._neutral_gap = 0.0
         self._bar_key: tuple | None = None
         self._bar = None
@@ -525,11 +523,9 @@ class LivePlayer:
             self._dirty = True
         if self._dirty:
             self._rebuild(now)
-        frame = self._frame_at(now)
+        vertices = self._view.pose(self._timeline, now)
+        frame = self._view.render(vertices)
         speaking = any(seg.start_s <= now < seg.end_s for seg in self._segments)
-        vertices = None
-        if self.measure or self.overlay:
-            vertices = pipeline.pose_at(self._poser, self._timeline, now)
         self._show(self._draw_overlay(frame, vertices) if self.overlay else self._surface(frame), speaking)
         stats = self._stats
         work = time.perf_counter() - began
@@ -538,7 +534,7 @@ class LivePlayer:
         stats.max_frame_ms = max(stats.max_frame_ms, work * 1000)
         stats.seconds = now
         stats.speaking_frames += speaking
-        if self.measure and vertices is not None and self._lip_gap(vertices) > self._neutral_gap + 1.0:
+        if self.measure and self._view.lip_gap_px(vertices) > self._neutral_gap + 1.0:
             stats.mouth_open_frames += 1
         return now
 
@@ -718,45 +714,30 @@ class LivePlayer:
         """The one timeline on the global clock: idle life, the utterances' mouths, the emotions."""
         self._segments = [seg for seg in self._segments if seg.end_s + _KEEP_S > now]
         self._emotions = [seg for seg in self._emotions if seg.end_s > now - _KEEP_S]
-        keys = [MouthKey(0.0, "rest")]
-        syllables = []
-        for seg in self._segments:
-            for key in seg.timeline.keys:
-                # A streamed piece's first keys may reach back into the previous piece: keep times increasing.
-                if key.time_s + seg.start_s > keys[-1].time_s:
-                    keys.append(dataclasses.replace(key, time_s=key.time_s + seg.start_s))
-            syllables += [dataclasses.replace(s, start_s=s.start_s + seg.start_s, end_s=s.end_s + seg.start_s)
-                          for s in seg.timeline.syllables]
-        idle = self._idle
-        since = now - _KEEP_S
-        head = idle.head[bisect.bisect_left(idle.head, since, key=lambda k: k.time_s):]
-        blinks = idle.blinks_s[bisect.bisect_left(idle.blinks_s, since - 1.0):]
-        return dataclasses.replace(idle, keys=tuple(keys), syllables=tuple(syllables), blinks_s=blinks,
-                                   head=head, emotions=tuple(self._emotions))
+        rest = Timeline(0.0, (MouthKey(0.0, "rest"),))
+        mouth = pipeline.concat([rest, *(pipeline.shift(seg.timeline, seg.start_s) for seg in self._segments)])
+        idle = dataclasses.replace(pipeline.since(self._idle, now - _KEEP_S), emotions=tuple(self._emotions))
+        return pipeline.with_mouth(idle, mouth)
 
     def _warm_renderer(self) -> None:
         """Draw an open mouth and closed eyes once, so the renderer's compiled parts are ready before speech."""
         sample = Timeline(1.0, (MouthKey(0.0, "open"),), blinks_s=(0.0,))
-        pipeline.renderer(self._face, sample, self.settings)(0.08)
+        pipeline.FaceView.of(self._face, self.settings.size).frame(sample, 0.08)
 
     def _rebuild(self, now: float) -> None:
         self._timeline = self._compose(now)
-        self._frame_at = pipeline.renderer(self._face, self._timeline, self.settings)
-        if self._poser is None or self._poser.face is not self._face:
-            self._poser = pipeline.Poser.for_face(self._face)
-            self._neutral_gap = self._lip_gap(self._face.mask.vertices_px)
+        if self._view is None or self._view.face is not self._face:
+            # Only a new face (or mask) makes a new view: a new utterance is only a new timeline.
+            self._view = pipeline.FaceView.of(self._face, self.settings.size)
+            self._neutral_gap = self._view.lip_gap_px(self._face.mask.vertices_px)
             self._size = None
         self._dirty = False
         if self._size is None:
-            height, width = self._frame_at(now).shape[:2]
+            width, height = self._view.size_px
             self._size = (width, height)
             self._screen = self._pg.display.set_mode((width, height + _BAR_PX))
             self._pg.display.set_caption(f"Image Talk — {Path(self.paths[self._index]).name}")
             self._bar_key = None
-
-    def _lip_gap(self, vertices: np.ndarray) -> float:
-        pairs = self._poser.lip_pairs
-        return float(np.linalg.norm(vertices[pairs[:, 1]] - vertices[pairs[:, 0]], axis=1).max())
 
     def _surface(self, frame: np.ndarray):
         frame = np.ascontiguousarray(frame)
@@ -768,7 +749,7 @@ class LivePlayer:
         scale = np.array([width / face.image.shape[1], height / face.image.shape[0]])
         # Drawn at the frame's own size: supersampled (and scaled back) it took 20 ms a frame, a third of the
         # loop's time at 60 fps.
-        canvas = draw_mesh(frame, (vertices + 0.5) * scale - 0.5, face.mask.triangles, fixed=~self._poser.moving,
+        canvas = draw_mesh(frame, (vertices + 0.5) * scale - 0.5, face.mask.triangles, fixed=~self._view.poser.moving,
                            supersample=False)
         return self._surface(canvas)
 

@@ -44,7 +44,7 @@ from imagetalk.face.mask import signed_areas
 from imagetalk.types import EmotionSegment, ExpressionPool, MouthKey, Speech, Timeline
 from imagetalk.web.codec import encode_stream, sniff_image, wav_bytes
 from imagetalk.web.sessions import Session, SessionStore, Utterance
-from imagetalk.web.streaming import StreamedUtterance, no_frames
+from imagetalk.web.streaming import StreamedUtterance
 
 __all__ = ["create_app", "serve", "MAX_UPLOAD_BYTES", "MAX_IMAGE_SIDE", "MAX_TEXT_CHARS"]
 
@@ -170,12 +170,12 @@ def _mask_json(session: Session) -> dict[str, Any]:
             "angle": mask.angle_rad, "source": mask.source, "undo": len(session.history)}
 
 
-def _poser(session: Session, life: Life | None = None) -> pipeline.Poser:
-    poser = session.poser
+def _view(session: Session, life: Life | None = None) -> pipeline.FaceView:
+    view = session.view
     if session.user_expressions and (life is None or life.my_expressions):
-        pool = ExpressionPool({**poser.pool.offsets, **session.user_expressions})
-        poser = dataclasses.replace(poser, pool=pool)
-    return poser
+        pool = ExpressionPool({**view.poser.pool.offsets, **session.user_expressions})
+        view = dataclasses.replace(view, poser=dataclasses.replace(view.poser, pool=pool))
+    return view
 
 
 def _own_expressions(session: Session, life: Life) -> dict[str, np.ndarray]:
@@ -201,11 +201,9 @@ class _Prepared:
                 and all(now[name] is self.expressions[name] for name in now))
 
 
-def _stream(session: Session, poser: pipeline.Poser, speech, timeline: Timeline) -> bytes:
-    # A Video without a renderer: only its offsets are needed, and they come from the pipeline's own pose_at.
-    video = pipeline.Video(speech, timeline, FPS, no_frames, functools.partial(pipeline.pose_at, poser, timeline),
-                           session.face)
-    return encode_stream(video.offsets(), FPS)
+def _stream(session: Session, view: pipeline.FaceView, speech, timeline: Timeline) -> bytes:
+    # Only the poses are needed: the page draws the frames.
+    return encode_stream(pipeline.offsets(pipeline.Video(session.face, speech, timeline, FPS), view), FPS)
 
 
 def _json(payload: dict[str, Any]) -> Response:
@@ -271,21 +269,21 @@ def _png(image: np.ndarray) -> bytes:
 
 
 def _expression_names(session: Session) -> dict[str, list[str]]:
-    names = list(session.poser.pool.names)
+    names = list(session.view.poser.pool.names)
     emotions = [name for name in names if name in pipeline.EMOTIONS]
     return {"mouth": [name for name in names if name not in emotions and name != "blink"],
             "emotion": emotions, "eyes": [name for name in names if name == "blink"]}
 
 
 def _expression_pose(session: Session, name: str) -> np.ndarray:
-    poser = _poser(session)
-    if name not in poser.pool.offsets:
+    view = _view(session)
+    if name not in view.poser.pool.offsets:
         raise WebError(404, f"there is no expression {name!r}; choose one from the list")
     if name in pipeline.EMOTIONS:
         timeline = Timeline(2.0, (MouthKey(0.0, "rest"),), emotions=(EmotionSegment(-1.0, 3.0, name, 1.0),))
     else:
         timeline = Timeline(2.0, (MouthKey(0.0, name, 1.0),))
-    return pipeline.pose_at(poser, timeline, 1.0)
+    return view.pose(timeline, 1.0)
 
 
 # --------------------------------------------------------------------------- the app
@@ -468,7 +466,7 @@ def create_app(max_sessions: int = 8, idle_s: float = 30 * 60) -> FastAPI:
         speech = pipeline.pad_speech(raw, pipeline.lead_for(raw, settings, LEAD_S), TAIL_S)
         timeline = pipeline.animate(speech, settings, secrets.randbelow(2**31))
         with session.lock:
-            stream = _stream(session, _poser(session, request), speech, timeline)
+            stream = _stream(session, _view(session, request), speech, timeline)
             key = secrets.token_urlsafe(8)
             session.remember(key, Utterance(speech, timeline, settings))
         audio = wav_bytes(speech.audio, speech.sample_rate)
@@ -483,7 +481,7 @@ def create_app(max_sessions: int = 8, idle_s: float = 30 * 60) -> FastAPI:
                         started: float) -> tuple[StreamedUtterance, dict[str, Any]]:
         """An utterance and its first part (raises the voice's or the text's error, as a 4xx answer)."""
         with session.lock:
-            poser = _poser(session, request)
+            view = _view(session, request)
         with _SPEECH_LOCK:  # the text is read, and the voice loaded if need be, before anything is sent
             parts = (_whole(request.text, settings) if request.whole
                      else pipeline.speak_stream(request.text, settings.voice, settings.rate))
@@ -491,7 +489,7 @@ def create_app(max_sessions: int = 8, idle_s: float = 30 * 60) -> FastAPI:
         def touch() -> None:  # a long utterance keeps its session alive while it is being made
             session.last_used = time.monotonic()
 
-        utterance = StreamedUtterance(parts, poser, settings, secrets.randbelow(2**31), LEAD_S, TAIL_S,
+        utterance = StreamedUtterance(parts, view, settings, secrets.randbelow(2**31), LEAD_S, TAIL_S,
                                       _SPEECH_LOCK, started, on_part=touch)
         first = utterance.first()
         _SAMPLE_RATES[request.voice] = first["sample_rate"]
@@ -573,7 +571,7 @@ def create_app(max_sessions: int = 8, idle_s: float = 30 * 60) -> FastAPI:
         timeline = pipeline.idle_timeline(IDLE_S, settings, secrets.randbelow(2**31))
         silence = pipeline.Speech(np.zeros(round(IDLE_S * 8000), np.float32), 8000, (), (), "none")
         with session.lock:
-            stream = _stream(session, _poser(session, request), silence, timeline)
+            stream = _stream(session, _view(session, request), silence, timeline)
         return _json({"duration": IDLE_S, "fps": FPS, "stream": _b64(stream), "stream_bytes": len(stream)})
 
     @app.post("/api/s/{session_id}/video")
@@ -691,9 +689,9 @@ def create_app(max_sessions: int = 8, idle_s: float = 30 * 60) -> FastAPI:
             delta = ((edited - shown) @ _rotation(mask.angle_rad)) / size_px
             # Vertices the user did not move (beyond the page's rounding) keep their offsets exactly.
             delta[np.abs(edited - shown).max(axis=1) < 0.01] = 0.0
-            base = _poser(session).pool.offsets[name]
+            base = _view(session).poser.pool.offsets[name]
             session.user_expressions[name] = np.asarray(base, dtype=np.float64) + delta
-            session._poser = None
+            session._view = None
             pose = _expression_pose(session, name)
         return {"name": name, "vertices": np.round(pose, 3).tolist(), "edited": True,
                 "pool": sorted(session.user_expressions)}

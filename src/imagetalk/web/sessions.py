@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from imagetalk.pipeline import Face, Poser
+from imagetalk.pipeline import Face, FaceView
 from imagetalk.types import Speech, Timeline
 
 __all__ = ["Session", "SessionStore", "Utterance"]
@@ -53,14 +53,14 @@ class Session:
     last_used: float = field(default_factory=time.monotonic)
     #: The first part of what the page will likely speak next, made while the text was typed (web/app.py).
     prepared: Any = None
-    _poser: Poser | None = None
+    _view: FaceView | None = None
 
     @property
-    def poser(self) -> Poser:
-        """The pose-maker for the current mask, computed once per mask."""
-        if self._poser is None or self._poser.face is not self.face:
-            self._poser = Poser.for_face(self.face)
-        return self._poser
+    def view(self) -> FaceView:
+        """The face's view for the current mask, made once per mask (the page draws; the server only poses)."""
+        if self._view is None or self._view.face is not self.face:
+            self._view = FaceView.of(self.face)
+        return self._view
 
     def set_mask(self, mask: Any) -> None:
         """Make ``mask`` current; the previous one goes on the undo stack."""

@@ -21,7 +21,7 @@ import dataclasses
 import math
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -31,68 +31,16 @@ from imagetalk.errors import VoiceError
 from imagetalk.types import Speech, Syllable, Timeline
 from imagetalk.web.codec import encode_stream, wav_bytes
 
-__all__ = ["StreamedUtterance", "first_change_s"]
+__all__ = ["StreamedUtterance"]
 
 #: Once this much sound is waiting in the page, short parts are merged before they are sent: re-animating
 #: the whole utterance per part would otherwise cost time growing with the square of its length.
 _AHEAD_S = 4.0
 #: A merged batch is sent once it holds this fraction of the sound already sent.
 _BATCH_FRACTION = 0.1
-#: Emotions fade in and out over 0.3 s: a changed segment may change the pose this long before its ends.
-_EMOTION_MARGIN_S = 0.5
 #: The first part goes out with the frames of its first moments only (the lead silence and a little more);
 #: the rest of its frames follow at once, in a ``frames`` message, long before they are shown.
 _FIRST_FRAMES_S = 0.4
-
-
-def _first_difference(old: Sequence[Any], new: Sequence[Any]) -> int | None:
-    """Index of the first element that differs (or that only one has); ``None`` if they are equal."""
-    for index, (a, b) in enumerate(zip(old, new, strict=False)):
-        if a != b:
-            return index
-    return None if len(old) == len(new) else min(len(old), len(new))
-
-
-def first_change_s(old: Timeline, new: Timeline) -> float:
-    """The earliest time at which a pose of ``new`` may differ from the same time's pose of ``old``.
-
-    ``new`` is the timeline of ``old``'s speech with more speech after it, animated with the same seed
-    and settings. Poses are pure functions of the timeline, and each of its parts acts locally in
-    time: mouth and head keys are interpolated between neighbours, a blink acts from its start, an
-    emotion segment between its ends (with a fade). The answer is conservative: it may be earlier than
-    the first real change, never later.
-
-    Parameters
-    ----------
-    old, new : Timeline
-        The timeline sent so far and the one that replaces it.
-
-    Returns
-    -------
-    float
-        Seconds; ``old.duration_s`` when nothing before it changed.
-    """
-    if (old.jitter_px, old.seed, old.ease) != (new.jitter_px, new.seed, new.ease):
-        return 0.0
-    times = [old.duration_s]
-    for old_keys, new_keys in ((old.keys, new.keys), (old.head, new.head)):
-        index = _first_difference(old_keys, new_keys)
-        if index is not None:
-            times.append(old_keys[index - 1].time_s if index > 0 else 0.0)
-    index = _first_difference(old.blinks_s, new.blinks_s)
-    if index is not None:
-        times.extend(blinks[index] for blinks in (old.blinks_s, new.blinks_s) if index < len(blinks))
-    index = _first_difference(old.emotions, new.emotions)
-    if index is not None:
-        for position in range(index, max(len(old.emotions), len(new.emotions))):
-            pair = [segments[position] for segments in (old.emotions, new.emotions) if position < len(segments)]
-            same_start = len(pair) == 2 and dataclasses.replace(pair[0], end_s=pair[1].end_s) == pair[1]
-            for segment in pair:
-                # A segment that only ends later (the last emotion holds to the end) changes only near its end.
-                times.append(segment.end_s - _EMOTION_MARGIN_S)
-                if not same_start:
-                    times.append(segment.start_s)
-    return max(0.0, min(times))
 
 
 @dataclasses.dataclass
@@ -112,7 +60,7 @@ class StreamedUtterance:
     ----------
     parts : iterator of Speech
         The voice's pieces, back to back (from ``pipeline.speak_stream``, or one from ``pipeline.speak``).
-    poser : pipeline.Poser
+    view : pipeline.FaceView
         The face and expressions to pose.
     settings : pipeline.Settings
         Timing, life and emotions of the utterance.
@@ -138,11 +86,11 @@ class StreamedUtterance:
         The lead silence, once the first part has been made.
     """
 
-    def __init__(self, parts: Iterator[Speech], poser: pipeline.Poser, settings: pipeline.Settings, seed: int,
+    def __init__(self, parts: Iterator[Speech], view: pipeline.FaceView, settings: pipeline.Settings, seed: int,
                  lead_s: float, tail_s: float, voice_lock: threading.Lock, started: float,
                  on_part: Callable[[], None] | None = None) -> None:
         self._parts = parts
-        self._poser = poser
+        self._view = view
         self._settings = settings
         self._seed = seed
         self._most_lead_s, self._tail_s = lead_s, tail_s
@@ -155,7 +103,7 @@ class StreamedUtterance:
         self._spans: tuple[tuple[float, float], ...] = ()
         self._raw_samples = 0
         self._sent = _Sent()
-        self._rest_of_first: tuple[Callable[[float], np.ndarray], int] | None = None
+        self._rest_of_first: tuple[Timeline, int] | None = None
         self._voice_ms = 0.0
         self._messages = 0
         self.speech: Speech | None = None
@@ -174,7 +122,7 @@ class StreamedUtterance:
             # Spans shifted exactly as join_speech shifts them, so the whole is the same as one joined Speech.
             shift = self._raw_samples / piece.sample_rate
             self._items += piece.items
-            self._spans += tuple((a + shift, b + shift) for a, b in piece.spans_s)
+            self._spans += pipeline.shift_spans(piece.spans_s, shift)
             self._raw_samples += len(piece.audio)
             self._raw.append(piece)
         if self._on_part is not None:
@@ -204,10 +152,10 @@ class StreamedUtterance:
         """The following messages: the first part's remaining frames, then the parts, the last one with
         ``"last": true`` and the tail's silence."""
         if self._rest_of_first is not None:
-            pose_at, frames = self._rest_of_first
+            timeline, frames = self._rest_of_first
             self._rest_of_first = None
             start = self._sent.frames
-            stream = self._encode(pose_at, start, frames)
+            stream = self._encode(timeline, start, frames)
             self._sent.frames = frames
             yield {"type": "frames", "from_frame": start, "frames": frames, "fps": self._settings.fps,
                    "stream": stream}
@@ -238,7 +186,7 @@ class StreamedUtterance:
         rate = self._raw[0].sample_rate
         lead = round(self.lead_s * rate)
         tail = round(self._tail_s * rate) if final else 0
-        spans = tuple((start + lead / rate, end + lead / rate) for start, end in self._spans)
+        spans = pipeline.shift_spans(self._spans, lead / rate)
         count = lead + self._raw_samples + tail
         if final:
             joined = Speech(np.concatenate([np.asarray(p.audio, np.float32) for p in self._raw]), rate,
@@ -249,10 +197,10 @@ class StreamedUtterance:
         # animate() reads the length of the audio, never its samples: a zero-stride stand-in costs nothing.
         return Speech(np.broadcast_to(np.float32(0.0), (count,)), rate, self._items, spans, self._raw[0].voice)
 
-    def _encode(self, pose_at: Callable[[float], np.ndarray], start: int, end: int) -> bytes:
+    def _encode(self, timeline: Timeline, start: int, end: int) -> bytes:
         fps = self._settings.fps
-        neutral = self._poser.face.mask.vertices_px
-        offsets = [pose_at(index / fps) - neutral for index in range(start, end)]
+        neutral = self._view.face.mask.vertices_px
+        offsets = [self._view.pose(timeline, index / fps) - neutral for index in range(start, end)]
         return encode_stream(offsets, fps) if offsets else b""
 
     def _message(self, batch: list[Speech], final: bool, first_frames: int | None = None) -> dict[str, Any]:
@@ -261,19 +209,17 @@ class StreamedUtterance:
         speech = self._padded(final)
         timeline = pipeline.animate(speech, self._settings, self._seed)
         fps = self._settings.fps
-        video = pipeline.Video(speech, timeline, fps, no_frames, lambda t: pipeline.pose_at(self._poser, timeline, t),
-                               self._poser.face)
-        frames = video.n_frames
+        frames = pipeline.Video(self._view.face, speech, timeline, fps).n_frames
         if self._sent.timeline is None:
             start_frame = 0
         else:
-            changed = first_change_s(self._sent.timeline, timeline)
+            changed = pipeline.first_change_s(self._sent.timeline, timeline)
             start_frame = max(0, min(math.floor(changed * fps) - 1, self._sent.frames))
         sent_frames = frames
         if first_frames is not None and first_frames < frames:
             sent_frames = first_frames
-            self._rest_of_first = (video.pose_at, frames)
-        stream = self._encode(video.pose_at, start_frame, sent_frames)
+            self._rest_of_first = (timeline, frames)
+        stream = self._encode(timeline, start_frame, sent_frames)
         pieces = [np.asarray(piece.audio, np.float32) for piece in batch]
         if first:
             pieces.insert(0, np.zeros(round(self.lead_s * rate), np.float32))
@@ -302,8 +248,3 @@ class StreamedUtterance:
             message["syllables"] = [{"text": s.text, "spoken": s.spoken, "start": s.start_s, "end": s.end_s}
                                     for s in timeline.syllables]
         return message
-
-
-def no_frames(_time_s: float) -> np.ndarray:
-    """The frame function of a ``pipeline.Video`` that is only posed on the server (the page draws it)."""
-    raise RuntimeError("the web app draws frames in the browser")
