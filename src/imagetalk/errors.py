@@ -26,8 +26,8 @@ class ImageTalkError(Exception):
     exit_code = 1
 
 
-class SettingsError(ImageTalkError):
-    """A command-line option or setting is out of range or unknown."""
+class SettingsError(ImageTalkError, ValueError):
+    """A command-line option or setting is out of range or unknown (also a ``ValueError``: a bad value)."""
 
     exit_code = 2
 

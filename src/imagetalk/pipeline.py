@@ -17,7 +17,7 @@ import itertools
 import json
 import os
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +37,7 @@ from imagetalk.animate.life import (
 from imagetalk.animate.pose import blend_offsets, mouth_weights
 from imagetalk.animate.timing import TimingRules, build_timeline, shaping_lead_s
 from imagetalk.animate.visemes import SHAPES, viseme
-from imagetalk.errors import FaceNotFoundError, ImageInputError, SettingsError, TimelineFileError, VoiceError
+from imagetalk.errors import FaceNotFoundError, ImageInputError, TimelineFileError, VoiceError
 from imagetalk.face.landmarks import find_faces
 from imagetalk.face.mask import (
     expression_to_image,
@@ -55,7 +55,8 @@ from imagetalk.media.image import is_video, load_image, video_frames, write_png
 from imagetalk.media.video import frame_count, write_mp4
 from imagetalk.render.face import FaceRenderer
 from imagetalk.render.overlay import draw_mesh
-from imagetalk.speech import DEFAULT_VOICE, VOICE_NAMES, get_voice, speak_clauses, speak_into
+from imagetalk.settings import Settings
+from imagetalk.speech import DEFAULT_VOICE, get_voice, speak_clauses, speak_into
 from imagetalk.text.syllables import display_text, format_reading, to_items
 from imagetalk.types import (
     EmotionSegment,
@@ -83,52 +84,6 @@ _LIP_CLOSING = frozenset({"closed", "lip_teeth"})
 _MOUTH_SHAPES = frozenset(SHAPES)
 _SENTENCE_ENDS = "。！？!?.…\n"
 _VIDEO_SCAN_S = 10.0
-
-
-@dataclass(frozen=True)
-class Settings:
-    """Everything a user can choose about one utterance; the only copy of each default.
-
-    Attributes
-    ----------
-    fps : int
-        Video frames per second.
-    size : int or None
-        Long side of the output in pixels; ``None`` keeps the image's size (at most 1920).
-    voice : str
-        ``"neural"`` (natural, the default), ``"espeak"`` (fast) or ``"pool:DIR"``.
-    rate : float
-        Speaking rate, 1.0 is normal.
-    timing : TimingRules
-        The paper's b and c, and the coarticulation method.
-    life : LifeSettings
-        Blinking, head motion and perturbation.
-    emotions : tuple of (str, float)
-        Emotions and strengths held under the speech, one per sentence; the
-        last one holds for the rest. Empty for none.
-    ease : bool
-        Ease in and out between key frames instead of the paper's linear morph.
-    """
-
-    fps: int = 30
-    size: int | None = None
-    voice: str = DEFAULT_VOICE
-    rate: float = 1.0
-    timing: TimingRules = field(default_factory=TimingRules)
-    life: LifeSettings = field(default_factory=LifeSettings)
-    emotions: tuple[tuple[str, float], ...] = ()
-    ease: bool = False
-
-    def __post_init__(self) -> None:
-        for name, _strength in self.emotions:
-            if name not in EMOTIONS:
-                raise SettingsError(f"unknown emotion {name!r}; use one of {', '.join(EMOTIONS)}")
-        if not 1 <= self.fps <= 120:
-            raise SettingsError(f"--fps {self.fps} is out of range; use 1 to 120 (30 is usual)")
-        if self.size is not None and not 32 <= self.size <= 4096:
-            raise SettingsError(f"--size {self.size} is out of range; use 32 to 4096 pixels")
-        if self.voice not in ("neural", "espeak") and not self.voice.startswith("pool:"):
-            raise SettingsError(f"unknown voice {self.voice!r}; use one of: {', '.join(VOICE_NAMES)}")
 
 
 @dataclass(frozen=True, eq=False)

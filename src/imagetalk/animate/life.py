@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from imagetalk.options import check_options, option
 from imagetalk.types import HeadKey, Timeline
 
 __all__ = ["LifeSettings", "add_life", "blink_times", "blink_weight", "head_curve", "head_at", "head_depth",
@@ -48,15 +49,14 @@ class LifeSettings:
         Amplitude of the smooth perturbation of the control vertices (paper: 1-3 px).
     """
 
-    blink: bool = True
-    head: float = 1.0
-    jitter_px: float = 1.0
+    blink: bool = option(True, "keep the eyes open", flag="--no-blink", invert=True)
+    head: float = option(1.0, "head motion strength (0 keeps the head still)", flag="--head", low=0.0, high=2.0,
+                         metavar="0..2")
+    jitter_px: float = option(1.0, "perturbation of the mask (paper: 1-3)", flag="--jitter", low=0.0, high=5.0,
+                              unit="pixels", metavar="PX")
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.head <= 2.0:
-            raise ValueError(f"head motion {self.head} is out of range; use 0 to 2")
-        if not 0.0 <= self.jitter_px <= 5.0:
-            raise ValueError(f"jitter {self.jitter_px} px is out of range; use 0 to 5")
+        check_options(self)
 
 
 def blink_times(duration_s: float, seed: int) -> np.ndarray:

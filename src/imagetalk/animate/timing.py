@@ -13,6 +13,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from imagetalk.errors import SettingsError
+from imagetalk.options import check_options, option
 from imagetalk.types import MouthKey, Pause, Syllable, TimedSyllable, Timeline
 
 __all__ = ["TimingRules", "COARTICULATION_METHODS", "build_timeline", "shaping_lead_s"]
@@ -38,17 +40,18 @@ class TimingRules:
         Pauses at least this long close the mouth to rest.
     """
 
-    start: float = 0.2
-    end: float = 0.6
-    coarticulation: str = "continuous"
-    rest_pause_s: float = 0.15
+    start: float = option(0.2, "b: when F1 is reached, as a fraction of the syllable", low=0.0, high=1.0)
+    end: float = option(0.6, "c: when Fn is finished, as a fraction of the syllable", low=0.0, high=1.0)
+    coarticulation: str = option("continuous", "between syllables, morph straight on (continuous) or contract "
+                                 "toward a neutral mouth (neutral), paper §4.2", flag="--coarticulation",
+                                 choices=COARTICULATION_METHODS)
+    rest_pause_s: float = option(0.15, "pauses at least this long close the mouth to rest", low=0.0, high=10.0,
+                                 unit="seconds")
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.start < self.end <= 1.0:
-            raise ValueError(f"timing needs 0 <= b < c <= 1, got b={self.start}, c={self.end}")
-        if self.coarticulation not in COARTICULATION_METHODS:
-            raise ValueError(f"unknown coarticulation {self.coarticulation!r}; use one of "
-                             f"{', '.join(COARTICULATION_METHODS)}")
+        check_options(self)
+        if not self.start < self.end:
+            raise SettingsError(f"timing needs 0 <= b < c <= 1, got b={self.start}, c={self.end}")
 
 
 def _syllable_keys(shapes: Sequence[str], onset_s: float, length_s: float,

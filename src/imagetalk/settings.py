@@ -1,0 +1,68 @@
+"""What a user can choose about one utterance: the only copy of each default, range and help.
+
+The command line (``imagetalk say --help``) and the web app's request model are generated from the
+field metadata declared here and in :class:`~imagetalk.animate.life.LifeSettings` and
+:class:`~imagetalk.animate.timing.TimingRules` (see :mod:`imagetalk.options`). This module is light
+to import, so ``--help`` does not load the pipeline.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from imagetalk.animate.emotion import EMOTIONS
+from imagetalk.animate.life import LifeSettings
+from imagetalk.animate.timing import TimingRules
+from imagetalk.errors import SettingsError
+from imagetalk.options import check_options, option
+from imagetalk.speech import DEFAULT_VOICE, VOICE_NAMES
+
+__all__ = ["Settings", "LifeSettings", "TimingRules", "EMOTIONS"]
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Everything a user can choose about one utterance; the only copy of each default.
+
+    Attributes
+    ----------
+    fps : int
+        Video frames per second.
+    size : int or None
+        Long side of the output in pixels; ``None`` keeps the image's size (at most 1920).
+    voice : str
+        ``"neural"`` (natural, the default), ``"espeak"`` (fast) or ``"pool:DIR"``; see ``imagetalk voices``.
+    rate : float
+        Speaking rate, 1.0 is normal.
+    timing : TimingRules
+        The paper's b and c, and the coarticulation method.
+    life : LifeSettings
+        Blinking, head motion and perturbation.
+    emotions : tuple of (str, float)
+        Emotions and strengths held under the speech, one per sentence; the
+        last one holds for the rest. Empty for none.
+    ease : bool
+        Ease in and out between key frames instead of the paper's linear morph.
+    """
+
+    fps: int = option(30, "frames per second", flag="--fps", low=1, high=120)
+    size: int | None = option(None, "long side of the video in pixels (default: the image's own, at most 1920)",
+                              flag="--size", low=32, high=4096, unit="pixels", metavar="PX")
+    voice: str = option(DEFAULT_VOICE, "the voice; see 'imagetalk voices'", flag="--voice", metavar="NAME")
+    rate: float = option(1.0, "speaking rate", flag="--rate", low=0.5, high=2.0)
+    timing: TimingRules = option(default_factory=TimingRules, help="the paper's timing rules")
+    life: LifeSettings = option(default_factory=LifeSettings, help="blinking, head motion and perturbation")
+    emotions: tuple[tuple[str, float], ...] = option(
+        (), "hold an emotion under the speech: happy, sad, anger, horror or surprise, strength 0 to 1 (e.g. "
+        "happy:0.6); a comma list gives one per sentence (happy,sad:0.5)", flag="--emotion",
+        metavar="NAME[:STRENGTH],...")
+    ease: bool = option(False, "ease in and out between mouth key frames instead of the paper's linear morph",
+                        flag="--ease")
+
+    def __post_init__(self) -> None:
+        check_options(self)
+        for name, _strength in self.emotions:
+            if name not in EMOTIONS:
+                raise SettingsError(f"unknown emotion {name!r}; use one of {', '.join(EMOTIONS)}")
+        if self.voice not in ("neural", "espeak") and not self.voice.startswith("pool:"):
+            raise SettingsError(f"unknown voice {self.voice!r}; use one of: {', '.join(VOICE_NAMES)}")
