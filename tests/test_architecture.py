@@ -10,7 +10,7 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "imagetalk"
 STAGES = {"text", "speech", "animate", "face", "render", "media"}
-SHARED = {"types", "errors", "files"}
+SHARED = {"types", "errors", "files", "options"}
 
 
 def imported_modules(path: Path) -> set[str]:

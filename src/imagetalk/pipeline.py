@@ -1,12 +1,16 @@
 """The whole chain, composed: image + Chinese text -> a talking face.
 
-    text -> syllables -> speech -> mouth timeline
-    image -> landmarks -> fitted Talk Mask
-    (timeline, mask, expressions) -> frame_at(t) -> MP4
+    text -> syllables -> speech -> timeline             (speak, animate)
+    image -> landmarks -> fitted Talk Mask               (read_face, fit_face)
+    FaceView(face) . pose(timeline, t) -> render -> MP4  (imagetalk.view, Video.save)
 
-Each arrow is one stage in its own package; the stages meet only here, and
-only through the types in :mod:`imagetalk.types`. The CLI, and any other
-front end, call this module and nothing below it.
+Each arrow is one stage in its own package; the stages meet only here (and in :mod:`imagetalk.view`,
+where a pose is drawn), only through the types in :mod:`imagetalk.types`. The front ends (the CLI, the
+live window, the web app) call this module and nothing below it.
+
+The stages that need OpenCV, numba, PyAV or LiteRT are imported where they are first used, not at the
+top, so that ``imagetalk pinyin`` and ``--help`` start in a fraction of a second
+(``benchmarks/bench_startup.py``); the view's names are loaded on first access (PEP 562).
 """
 
 from __future__ import annotations
@@ -19,87 +23,52 @@ import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from imagetalk.animate.algebra import concat, first_change_s, shift, shift_spans, since, with_mouth
-from imagetalk.animate.emotion import EMOTIONS, emotion_weights
+from imagetalk.animate.emotion import EMOTIONS
 from imagetalk.animate.export import encode_params, params_json, timeline_from_json, timeline_to_json, visemes_tsv
-from imagetalk.animate.life import (
-    LifeSettings,
-    add_life,
-    blink_weight,
-    head_at,
-    head_depth,
-    move_head,
-    perturb,
-)
-from imagetalk.animate.pose import blend_offsets, mouth_weights
+from imagetalk.animate.life import LifeSettings, add_life
 from imagetalk.animate.timing import TimingRules, build_timeline, shaping_lead_s
-from imagetalk.animate.visemes import SHAPES, viseme
+from imagetalk.animate.visemes import viseme
 from imagetalk.errors import FaceNotFoundError, ImageInputError, TimelineFileError, VoiceError
-from imagetalk.face.landmarks import find_faces
-from imagetalk.face.mask import (
-    expression_to_image,
-    fit_image,
-    fit_to_box,
-    fit_to_points,
-    load_expressions,
-    load_fitted_mask,
-    load_talk_mask,
-    load_user_expressions,
-    save_fitted_mask,
-)
 from imagetalk.files import SampleSpool, atomic_path, read_json
-from imagetalk.media.image import is_video, load_image, video_frames, write_png
-from imagetalk.media.video import frame_count, write_mp4
-from imagetalk.render.face import FaceRenderer
-from imagetalk.render.overlay import draw_mesh
 from imagetalk.settings import Settings
 from imagetalk.speech import DEFAULT_VOICE, get_voice, speak_clauses, speak_into
 from imagetalk.text.syllables import display_text, format_reading, to_items
-from imagetalk.types import (
-    EmotionSegment,
-    ExpressionPool,
-    FittedMask,
-    MouthKey,
-    Pause,
-    Speech,
-    Syllable,
-    Timeline,
-)
+from imagetalk.types import EmotionSegment, ExpressionPool, Face, MouthKey, Pause, Speech, Syllable, Timeline
+
+if TYPE_CHECKING:
+    from imagetalk.view import FaceView
 
 __all__ = [
     "Settings", "TimingRules", "LifeSettings", "Face", "Video", "EMOTIONS",
-    "read_face", "fit_face", "load_talk_mask", "expression_pool",
+    "read_face", "fit_face", "expression_pool",
     "speak", "speak_stream", "pad_speech", "lead_for", "speak_padded", "animate", "idle_timeline",
-    "Poser", "pose_at", "FaceView", "output_size", "frames", "offsets", "say", "video_of", "replay", "load_timeline",
+    "frames", "offsets", "say", "video_of", "replay", "load_timeline",
     "shift", "shift_spans", "concat", "with_mouth", "since", "first_change_s",
     "write_exports", "items_json", "reading_line", "save_mask", "save_preview",
 ]
 
-_MAX_DEFAULT_SIDE = 1920
-#: Mouth shapes that close the lips: emotions may not part the lips while these are shown.
-_LIP_CLOSING = frozenset({"closed", "lip_teeth"})
-_MOUTH_SHAPES = frozenset(SHAPES)
+_VIEW_NAMES = frozenset({"FaceView", "Poser", "pose_at", "output_size"})
+__all__ += sorted(_VIEW_NAMES | {"load_talk_mask"})
 _SENTENCE_ENDS = "。！？!?.…\n"
 _VIDEO_SCAN_S = 10.0
 
 
-@dataclass(frozen=True, eq=False)
-class Face:
-    """A picture with the Talk Mask fitted to it.
+def __getattr__(name: str) -> Any:
+    # The view pulls in the face stage (OpenCV): loaded only when a front end first asks for it.
+    if name in _VIEW_NAMES:
+        from imagetalk import view
 
-    Attributes
-    ----------
-    image : (H, W, 3) uint8 array
-        The neutral face, RGB, cropped to even width and height.
-    mask : FittedMask
-        The Talk Mask on this image.
-    """
+        return getattr(view, name)
+    if name == "load_talk_mask":
+        from imagetalk.face.mask import load_talk_mask
 
-    image: np.ndarray
-    mask: FittedMask
+        return load_talk_mask
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,11 +104,15 @@ class Video:
     @functools.cached_property
     def view(self) -> FaceView:
         """The face's view at this video's size, built once."""
+        from imagetalk.view import FaceView
+
         return FaceView.of(self.face, self.size, self.pool)
 
     @property
     def n_frames(self) -> int:
         """Frames needed to cover the whole utterance."""
+        from imagetalk.media.video import frame_count
+
         return frame_count(self.speech.duration_s, self.fps)
 
     def frame_at(self, time_s: float) -> np.ndarray:
@@ -160,6 +133,8 @@ class Video:
 
     def save(self, path: str | os.PathLike[str], progress: bool = False) -> Path:
         """Write an MP4 with H.264 video and AAC audio (atomically)."""
+        from imagetalk.media.video import write_mp4
+
         return write_mp4(path, self.frames(), self.n_frames, self.fps, self.speech.audio,
                          self.speech.sample_rate, progress=progress)
 
@@ -175,6 +150,9 @@ def read_face(path: str | os.PathLike[str], frame_time_s: float | None = None) -
     (image, description)
         RGB pixels and a short description of where they came from.
     """
+    from imagetalk.face.landmarks import find_faces
+    from imagetalk.media.image import is_video, load_image, video_frames
+
     if not is_video(path):
         return load_image(path), str(path)
     start = frame_time_s or 0.0
@@ -215,6 +193,8 @@ def fit_face(image: np.ndarray, name: str = "the image", mask_path: str | os.Pat
     FaceNotFoundError
         If landmarks are needed and no face is found.
     """
+    from imagetalk.face.mask import fit_image, fit_to_box, fit_to_points, load_fitted_mask, load_talk_mask
+
     height, width = image.shape[:2]
     image = np.ascontiguousarray(image[: height - height % 2, : width - width % 2])
     size = (image.shape[1], image.shape[0])
@@ -340,148 +320,6 @@ def _sentence_emotions(speech: Speech, emotions: tuple[tuple[str, float], ...]) 
                  for (start, end), (name, strength) in zip(itertools.pairwise(bounds), emotions, strict=False))
 
 
-@dataclass(frozen=True, eq=False)
-class Poser:
-    """What a pose needs to know about a face, computed once (part of a :class:`FaceView`)."""
-
-    face: Face
-    pool: ExpressionPool
-    lip_pairs: np.ndarray
-    moving: np.ndarray
-    centre_px: np.ndarray
-    radius_px: float
-    closure_px: np.ndarray
-    depth: np.ndarray
-
-    @classmethod
-    def for_face(cls, face: Face, pool: ExpressionPool | None = None) -> Poser:
-        generic = load_talk_mask()
-        pool = pool or load_expressions()
-        upper, lower = generic.groups["inner_lip_upper"], generic.groups["inner_lip_lower"]
-        moving = generic.roles == "face"
-        oval = face.mask.vertices_px[list(generic.groups["face_oval"])]
-        centre, radius = oval.mean(axis=0), float(np.ptp(oval[:, 0])) / 2 or 1.0
-        return cls(face, pool, np.array(list(zip(upper, lower, strict=True))), moving, centre, radius,
-                   _closure(face.mask.vertices_px, generic.groups),
-                   head_depth(face.mask.vertices_px[moving], centre, radius))
-
-
-def _closure(vertices: np.ndarray, groups: dict[str, tuple[int, ...]]) -> np.ndarray:
-    """Offsets (pixels) that close a mouth the source shows open, such as a smile with teeth.
-
-    The mouth shapes are offsets from a closed mouth. On a face whose picture
-    has parted lips, each shape is applied on top of this closure, so the lips
-    still meet for b p m; at rest the picture is shown as it is.
-    """
-    closure = np.zeros_like(vertices)
-    for name, outer in (("inner_lip_upper", "outer_lip_upper"), ("inner_lip_lower", "outer_lip_lower")):
-        partner = "inner_lip_lower" if name == "inner_lip_upper" else "inner_lip_upper"
-        for index, (own, other) in enumerate(zip(groups[name], groups[partner], strict=True)):
-            closure[own] = (vertices[other] - vertices[own]) / 2
-            # The outer lip follows most of the way, so the lip keeps most of its thickness.
-            closure[groups[outer][index]] = 0.7 * closure[own]
-    return closure
-
-
-def pose_at(poser: Poser, timeline: Timeline, time_s: float) -> np.ndarray:
-    """Every mask vertex, in image pixels, at ``time_s``: a pure function of the timeline.
-
-    The mouth key frames, the blink and the emotions blend as expression
-    offsets (paper §2.1-§2.2); head motion and perturbation then move the
-    face inside its fixed guard ring (§5.3, §5.5).
-    """
-    weights = mouth_weights(timeline, time_s)
-    blink = blink_weight(timeline.blinks_s, time_s)
-    if blink > 0:
-        weights["blink"] = blink
-    held = emotion_weights(timeline.emotions, time_s)
-    weights.update(held)
-    offsets = blend_offsets(poser.pool, weights, poser.lip_pairs, _LIP_CLOSING, frozenset(held))
-    vertices = expression_to_image(poser.face.mask, offsets)
-    speaking = sum(w for name, w in weights.items() if name in _MOUTH_SHAPES and name != "rest")
-    if speaking:
-        vertices = vertices + min(speaking, 1.0) * poser.closure_px
-    vertices = move_head(vertices, poser.moving, poser.centre_px, poser.radius_px, head_at(timeline.head, time_s),
-                         poser.depth)
-    vertices = perturb(vertices, poser.moving, poser.centre_px, poser.radius_px, time_s, timeline.jitter_px,
-                       timeline.seed)
-    # A face that touches the picture's edge (a chin on the bottom row) must not be pulled past it: what lies
-    # beyond the edge is unknown, and sampling it smears the edge row into streaks.
-    width, height = poser.face.mask.image_size_px
-    vertices[poser.moving] = np.clip(vertices[poser.moving], 0.0, [width - 1.0, height - 1.0])
-    return vertices
-
-
-def output_size(face: Face, size: int | None = None) -> tuple[int, int]:
-    """``(width, height)`` of the frames: the long side ``size`` (the image's own, at most 1920, if ``None``), even."""
-    height, width = face.image.shape[:2]
-    long_side = max(width, height)
-    target = size or min(long_side, _MAX_DEFAULT_SIDE)
-    scale = target / long_side if target != long_side else 1.0
-    return max(2, round(width * scale / 2) * 2), max(2, round(height * scale / 2) * 2)
-
-
-@dataclass(frozen=True, eq=False)
-class FaceView:
-    """One face, ready to be posed and drawn at one size: built once, used for any timeline.
-
-    A front end owns its clock and its timelines; it asks the view for the pose at a time and draws
-    it. Swapping timelines (a new utterance, an idle face) rebuilds nothing.
-
-    Attributes
-    ----------
-    face : Face
-    poser : Poser
-        The face's expressions and what posing needs, computed once.
-    size_px : (int, int)
-        ``(width, height)`` of the frames.
-
-    Examples
-    --------
-    >>> view = FaceView.of(face, size=512)  # doctest: +SKIP
-    >>> frame = view.render(view.pose(timeline, 1.25))  # doctest: +SKIP
-    """
-
-    face: Face
-    poser: Poser
-    size_px: tuple[int, int]
-
-    @classmethod
-    def of(cls, face: Face, size: int | None = None, pool: ExpressionPool | None = None) -> FaceView:
-        """The view of ``face``: frames of long side ``size``, the expressions ``pool`` (packaged if ``None``)."""
-        return cls(face, Poser.for_face(face, pool), output_size(face, size))
-
-    @functools.cached_property
-    def renderer(self) -> FaceRenderer:
-        """The face's renderer, made on first use: a view that is only posed (the web page) never makes one."""
-        groups = load_talk_mask().groups
-        mask = self.face.mask
-        return FaceRenderer(
-            self.face.image, mask.vertices_px, mask.triangles,
-            inner_lip_upper=groups["inner_lip_upper"], inner_lip_lower=groups["inner_lip_lower"],
-            outer_lip_upper=groups["outer_lip_upper"], outer_lip_lower=groups["outer_lip_lower"],
-            eyes=[(groups["right_eye_upper"], groups["right_eye_lower"]),
-                  (groups["left_eye_upper"], groups["left_eye_lower"])],
-            output_size=self.size_px)
-
-    def pose(self, timeline: Timeline, time_s: float) -> np.ndarray:
-        """Every mask vertex at ``time_s`` of ``timeline``, ``(V, 2)`` float in source-image pixels."""
-        return pose_at(self.poser, timeline, time_s)
-
-    def render(self, vertices_px: np.ndarray) -> np.ndarray:
-        """The face drawn with its mask at ``vertices_px``: an ``(H, W, 3)`` uint8 RGB frame of :attr:`size_px`."""
-        return self.renderer.render(vertices_px)
-
-    def frame(self, timeline: Timeline, time_s: float) -> np.ndarray:
-        """``render(pose(timeline, time_s))``."""
-        return self.renderer.render(pose_at(self.poser, timeline, time_s))
-
-    def lip_gap_px(self, vertices_px: np.ndarray) -> float:
-        """The widest gap between the inner lips, in source pixels (0 when they meet)."""
-        pairs = self.poser.lip_pairs
-        return float(np.linalg.norm(vertices_px[pairs[:, 1]] - vertices_px[pairs[:, 0]], axis=1).max())
-
-
 def frames(video: Video, view: FaceView | None = None) -> Iterator[np.ndarray]:
     """Every frame of ``video``, in order, drawn by ``view`` (the video's own if ``None``)."""
     view = view or video.view
@@ -555,6 +393,8 @@ def replay(face: Face, timeline: Timeline, settings: Settings = Settings(), pool
 
 def expression_pool(path: str | os.PathLike[str] | None = None) -> ExpressionPool:
     """The packaged expressions, with a user's pool file (``--pool``) on top if given."""
+    from imagetalk.face.mask import load_expressions, load_user_expressions
+
     base = load_expressions()
     return base if path is None else load_user_expressions(path, base)
 
@@ -569,6 +409,8 @@ def load_timeline(path: str | os.PathLike[str]) -> Timeline:
     """
     raw = read_json(path, TimelineFileError, "timeline", "write one with 'imagetalk say ... --timeline OUT.json'",
                     "write it again with --timeline")
+    from imagetalk.face.mask import load_expressions
+
     return timeline_from_json(raw, known_shapes=load_expressions().names)
 
 
@@ -615,11 +457,17 @@ def reading_line(text: str, script: str | None = None) -> str:
 
 def save_mask(face: Face, path: str | os.PathLike[str]) -> None:
     """Save the face's fitted mask as JSON (for ``--mask``)."""
+    from imagetalk.face.mask import save_fitted_mask
+
     save_fitted_mask(face.mask, path)
 
 
 def save_preview(face: Face, path: str | os.PathLike[str]) -> None:
     """Draw the fitted mesh over the image and write it as PNG (atomically)."""
+    from imagetalk.face.mask import load_talk_mask
+    from imagetalk.media.image import write_png
+    from imagetalk.render.overlay import draw_mesh
+
     picture = draw_mesh(face.image, face.mask.vertices_px, face.mask.triangles,
                         fixed=load_talk_mask().roles != "face")
     write_png(path, picture)

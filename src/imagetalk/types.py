@@ -30,6 +30,7 @@ __all__ = [
     "FaceLandmarks",
     "TalkMask",
     "FittedMask",
+    "Face",
     "ExpressionPool",
 ]
 
@@ -342,3 +343,19 @@ class ExpressionPool:
     def names(self) -> tuple[str, ...]:
         """The expression names, in pool order."""
         return tuple(self.offsets)
+
+
+@dataclass(frozen=True, eq=False)
+class Face:
+    """A picture with the Talk Mask fitted to it.
+
+    Attributes
+    ----------
+    image : (H, W, 3) uint8 array
+        The neutral face, RGB, cropped to even width and height.
+    mask : FittedMask
+        The Talk Mask on this image.
+    """
+
+    image: np.ndarray
+    mask: FittedMask
