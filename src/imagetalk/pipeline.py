@@ -36,7 +36,16 @@ from imagetalk.animate.visemes import viseme
 from imagetalk.errors import FaceNotFoundError, ImageInputError, TimelineFileError, VoiceError
 from imagetalk.files import SampleSpool, atomic_path, read_json
 from imagetalk.settings import Settings
-from imagetalk.speech import DEFAULT_VOICE, get_voice, speak_clauses, speak_into
+from imagetalk.speech import (
+    DEFAULT_VOICE,
+    check_pool,
+    ensure_neural_weights,
+    get_voice,
+    list_voices,
+    speak_clauses,
+    speak_into,
+)
+from imagetalk.text.decode import decode_text
 from imagetalk.text.syllables import display_text, format_reading, to_items
 from imagetalk.types import EmotionSegment, ExpressionPool, Face, MouthKey, Pause, Speech, Syllable, Timeline
 
@@ -46,10 +55,11 @@ if TYPE_CHECKING:
 __all__ = [
     "Settings", "TimingRules", "LifeSettings", "Face", "Video", "EMOTIONS",
     "read_face", "fit_face", "expression_pool",
+    "list_voices", "ensure_neural_weights", "record_pool", "check_pool",
     "speak", "speak_stream", "pad_speech", "lead_for", "speak_padded", "animate", "idle_timeline",
     "frames", "offsets", "say", "video_of", "replay", "load_timeline",
     "shift", "shift_spans", "concat", "with_mouth", "since", "first_change_s",
-    "write_exports", "items_json", "reading_line", "save_mask", "save_preview",
+    "write_exports", "items_json", "reading_line", "decode_text", "parse_points", "save_mask", "save_preview",
 ]
 
 _VIEW_NAMES = frozenset({"FaceView", "Poser", "pose_at", "output_size"})
@@ -212,6 +222,17 @@ def fit_face(image: np.ndarray, name: str = "the image", mask_path: str | os.Pat
 def _voice(name: str):
     # Loading the neural voice takes a few tenths of a second: do it once per process.
     return get_voice(name)
+
+
+def record_pool(folder: str | os.PathLike[str], voice: str = DEFAULT_VOICE, progress=None,
+                overwrite: bool = False):
+    """Fill ``folder`` with every syllable spoken by ``voice``: the paper's phoneme pool (``imagetalk pool build``).
+
+    Returns the pool's report (``.summary()``, ``.complete``); see :func:`imagetalk.speech.build_pool`.
+    """
+    from imagetalk.speech import build_pool
+
+    return build_pool(folder, get_voice(voice), progress=progress, overwrite=overwrite)
 
 
 def speak(text: str, voice: str = DEFAULT_VOICE, rate: float = 1.0) -> Speech:
@@ -453,6 +474,13 @@ def reading_line(text: str, script: str | None = None) -> str:
     items = tuple(dataclasses.replace(item, text=display_text(item.text, script)) if isinstance(item, Syllable)
                   else item for item in to_items(text))
     return format_reading(items)
+
+
+def parse_points(text: str) -> tuple[tuple[float, float], ...]:
+    """Read ``--points "RX,RY;LX,LY;MRX,MRY;MLX,MLY"``: eyes and mouth corners in pixels (see :func:`fit_face`)."""
+    from imagetalk.face.mask import parse_points as parse
+
+    return parse(text)
 
 
 def save_mask(face: Face, path: str | os.PathLike[str]) -> None:

@@ -10,14 +10,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from imagetalk.animate.emotion import EMOTIONS
+from imagetalk.animate.emotion import EMOTIONS, parse_emotion
 from imagetalk.animate.life import LifeSettings
 from imagetalk.animate.timing import TimingRules
 from imagetalk.errors import SettingsError
 from imagetalk.options import check_options, option
 from imagetalk.speech import DEFAULT_VOICE, VOICE_NAMES
 
-__all__ = ["Settings", "LifeSettings", "TimingRules", "EMOTIONS"]
+__all__ = ["Settings", "LifeSettings", "TimingRules", "EMOTIONS", "parse_emotions"]
 
 
 @dataclass(frozen=True)
@@ -66,3 +66,22 @@ class Settings:
                 raise SettingsError(f"unknown emotion {name!r}; use one of {', '.join(EMOTIONS)}")
         if self.voice not in ("neural", "espeak") and not self.voice.startswith("pool:"):
             raise SettingsError(f"unknown voice {self.voice!r}; use one of: {', '.join(VOICE_NAMES)}")
+
+
+def parse_emotions(spec: str | None) -> tuple[tuple[str, float], ...]:
+    """Read ``--emotion``: ``NAME[:STRENGTH]``, or a comma list of them (one per sentence).
+
+    >>> parse_emotions("happy:0.6,sad")
+    (('happy', 0.6), ('sad', 1.0))
+
+    Raises
+    ------
+    SettingsError
+        Naming the bad name or strength and the fix.
+    """
+    if not spec:
+        return ()
+    try:
+        return tuple(parse_emotion(part) for part in spec.split(","))
+    except ValueError as error:
+        raise SettingsError(f"--emotion: {error}") from None
