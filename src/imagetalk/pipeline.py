@@ -668,3 +668,16 @@ def save_preview(face: Face, path: str | os.PathLike[str]) -> None:
     picture = draw_mesh(face.image, face.mask.vertices_px, face.mask.triangles,
                         fixed=load_talk_mask().roles != "face")
     write_png(path, picture)
+
+
+def draw_mask_overlay(frame: np.ndarray, vertices_px: np.ndarray, view: FaceView) -> np.ndarray:
+    """The view's mask, posed at ``vertices_px`` (source-image pixels), drawn over one of its frames.
+
+    For live display: drawn at the frame's own size (supersampled and scaled back, it took 20 ms a
+    frame at 512 px, a third of a 60 fps loop's time). Returns a new ``(H, W, 3)`` uint8 RGB frame.
+    """
+    face = view.face
+    height, width = frame.shape[:2]
+    scale = np.array([width / face.image.shape[1], height / face.image.shape[0]])
+    return draw_mesh(frame, (vertices_px + 0.5) * scale - 0.5, face.mask.triangles, fixed=~view.poser.moving,
+                     supersample=False)

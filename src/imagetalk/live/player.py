@@ -48,7 +48,6 @@ import numpy as np
 
 from imagetalk import pipeline
 from imagetalk.errors import ImageTalkError
-from imagetalk.render.overlay import draw_mesh
 from imagetalk.types import EmotionSegment, MouthKey, Speech, Timeline
 
 __all__ = ["LivePlayer", "LiveStats", "play", "split_inputs", "find_cjk_font", "LEAD_S"]
@@ -744,14 +743,7 @@ class LivePlayer:
         return self._pg.image.frombuffer(frame, (frame.shape[1], frame.shape[0]), "RGB")
 
     def _draw_overlay(self, frame: np.ndarray, vertices: np.ndarray):
-        face = self._face
-        height, width = frame.shape[:2]
-        scale = np.array([width / face.image.shape[1], height / face.image.shape[0]])
-        # Drawn at the frame's own size: supersampled (and scaled back) it took 20 ms a frame, a third of the
-        # loop's time at 60 fps.
-        canvas = draw_mesh(frame, (vertices + 0.5) * scale - 0.5, face.mask.triangles, fixed=~self._view.poser.moving,
-                           supersample=False)
-        return self._surface(canvas)
+        return self._surface(pipeline.draw_mask_overlay(frame, vertices, self._view))
 
     def _show(self, picture, speaking: bool) -> None:
         pg = self._pg
