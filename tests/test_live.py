@@ -8,17 +8,29 @@ os.environ["SDL_VIDEODRIVER"] = "dummy"
 os.environ["SDL_AUDIODRIVER"] = "dummy"
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
+import ast  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
 from importlib import resources  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-pygame = pytest.importorskip("pygame")
-
 from imagetalk import pipeline  # noqa: E402
 from imagetalk.animate.life import LifeSettings  # noqa: E402
+from imagetalk.animate.pose import mouth_weights  # noqa: E402
 from imagetalk.live import player as live  # noqa: E402
-from imagetalk.types import Speech, Syllable  # noqa: E402
+from imagetalk.live.clock import Clock, DeviceClock, ManualClock, to_samples  # noqa: E402
+from imagetalk.live.schedule import KEEP_S, Piece, Schedule  # noqa: E402
+from imagetalk.types import MouthKey, Speech, Syllable, Timeline  # noqa: E402
+
+try:
+    import pygame
+except ImportError:  # the clock and the schedule are tested without it
+    pygame = None
+needs_pygame = pytest.mark.skipif(pygame is None, reason="the live window needs pygame")
+LIVE = Path(live.__file__).parent
 
 TEXT = "你好，大家好。"
 STILL = pipeline.Settings(voice="espeak", life=LifeSettings(blink=False, head=0.0, jitter_px=0.0))
@@ -50,9 +62,9 @@ def fake_stream(text: str, voice: str, rate: float):
 
 def mouth_box(player):
     """The mouth's bounding box on the window, in window pixels, with a margin."""
-    face = player._face
+    face = player.face
     width, height = player.frame_size
-    groups = [player._view.poser.lip_pairs.ravel()]
+    groups = [player.view.poser.lip_pairs.ravel()]
     lips = face.mask.vertices_px[np.concatenate(groups)] * [width / face.image.shape[1], height / face.image.shape[0]]
     (x0, y0), (x1, y1) = lips.min(axis=0) - 4, lips.max(axis=0) + 4
     return int(x0), int(y0), int(x1), int(y1)
@@ -63,6 +75,7 @@ def mouth_pixels(player) -> np.ndarray:
     return pygame.surfarray.array3d(player.surface)[x0:x1, y0:y1].astype(np.int16)
 
 
+@needs_pygame
 def test_headless_run_speaks_scripted_text_fast_enough(face_path):
     with live.LivePlayer([face_path], STILL, headless=True, stream=fake_stream, warm=False) as player:
         stats = player.run(script=[(0.2, ("type", TEXT)), (0.25, ("key", "return"))], max_seconds=2.0)
@@ -74,6 +87,7 @@ def test_headless_run_speaks_scripted_text_fast_enough(face_path):
     assert stats.latencies_ms and stats.latencies_ms[0] < 1000
 
 
+@needs_pygame
 def test_mouth_moves_while_speaking_and_rests_after(face_path):
     clock = FakeClock()
     with live.LivePlayer([face_path], STILL, headless=True, clock=clock, threaded=False, stream=fake_stream,
@@ -94,6 +108,7 @@ def test_mouth_moves_while_speaking_and_rests_after(face_path):
         assert stats.mouth_open_frames <= stats.speaking_frames + 6  # open only around the sound
 
 
+@needs_pygame
 def test_frame_follows_audio_position(face_path, monkeypatch):
     calls: list[float] = []
     real = pipeline.FaceView.pose
@@ -110,17 +125,18 @@ def test_frame_follows_audio_position(face_path, monkeypatch):
         player.say("你好")
         clock.now += 0.05
         shown = player.step()  # the sound starts at this frame
-        assert calls[-1] == pytest.approx(shown) == pytest.approx(clock.now - player._start)
-        (segment,) = player._segments
+        assert calls[-1] == pytest.approx(shown) == pytest.approx(player.clock.time)
+        (segment,) = player.schedule.playing
         assert segment.start_s == pytest.approx(shown)  # no output latency without a sound device
         for dt in (0.016, 0.1, 0.25, 0.017):  # uneven steps, as when frames drop
             clock.now += dt
             shown = player.step()
-            assert calls[-1] == pytest.approx(shown) == pytest.approx(clock.now - player._start)
+            assert calls[-1] == pytest.approx(shown) == pytest.approx(player.clock.time)
             # The frame is made for the sound's position on the same clock.
             assert player.audio_position() == pytest.approx(calls[-1] - segment.start_s)
 
 
+@needs_pygame
 def test_streamed_pieces_play_back_to_back(face_path):
     def two_pieces(text, voice, rate):
         yield from fake_stream("你好", voice, rate)
@@ -134,27 +150,31 @@ def test_streamed_pieces_play_back_to_back(face_path):
         for _ in range(3):
             clock.now += 1 / 60
             player.step()
-        first, second = player._segments
+        first, second = player.schedule.playing
         assert second.start_s == pytest.approx(first.end_s)
-        keys = [key.time_s for key in player._timeline.keys]
+        keys = [key.time_s for key in player.schedule.timeline(player.clock.time).keys]
         assert keys == sorted(keys)
         assert player.stats().utterances == 1
 
 
+@needs_pygame
 def test_idle_is_seamless_across_chunks(face_path):
     clock = FakeClock()
     with live.LivePlayer([face_path], pipeline.Settings(voice="espeak"), headless=True, clock=clock, warm=False,
                          audio=False, threaded=False) as player:
         clock.now += 89.0  # near the end of the first idle chunk
         player.step()
-        before = player._view.pose(player._timeline, player._now() + 0.5)
+        now = player.clock.time
+        before = player.view.pose(player.schedule.timeline(now), now + 0.5)
         clock.now += 2.0  # past the margin: the idle timeline is extended
         player.step()
-        assert player._idle.duration_s > 120
-        after = player._view.pose(player._timeline, player._now() - 1.5)
+        assert player.schedule.idle.duration_s > 120
+        now = player.clock.time
+        after = player.view.pose(player.schedule.timeline(now), now - 1.5)
         np.testing.assert_allclose(before, after, atol=1e-9)
 
 
+@needs_pygame
 def test_keys_switch_image_toggle_overlay_and_cycle_emotions(face_path, tmp_path):
     second = tmp_path / "second.png"
     image, _ = pipeline.read_face(face_path)
@@ -198,6 +218,7 @@ def test_keys_switch_image_toggle_overlay_and_cycle_emotions(face_path, tmp_path
         assert not player._running
 
 
+@needs_pygame
 def test_typing_backspace_paste_and_enter(face_path):
     clock = FakeClock()
     with live.LivePlayer([face_path], STILL, headless=True, clock=clock, threaded=False, stream=fake_stream,
@@ -210,13 +231,14 @@ def test_typing_backspace_paste_and_enter(face_path):
         player.paste("，大家")
         player.step()
         assert player.typed == "你好，大家"
-        assert player._shown(player.typed)  # drawn as text, or as pinyin without a CJK font
+        assert player.window.shown(player.typed)  # drawn as text, or as pinyin without a CJK font
         player.post_key("return")
         clock.now += 0.02
         player.step()
         assert player.typed == "" and player.stats().utterances == 1
 
 
+@needs_pygame
 def test_bad_text_is_shown_not_fatal(face_path):
     with live.LivePlayer([face_path], STILL, headless=True, threaded=False, warm=False, audio=False) as player:
         player.say("hello")  # espeak's front end refuses text with no Chinese
@@ -228,7 +250,7 @@ def test_bad_text_is_shown_not_fatal(face_path):
 
 def test_samples_are_resampled_to_the_mixer():
     audio = np.sin(np.arange(22050) / 22050 * 2 * np.pi * 100).astype(np.float32)
-    samples = live.to_samples(audio, 22050, 48000, 2)
+    samples = to_samples(audio, 22050, 48000, 2)
     assert samples.dtype == np.int16 and samples.shape == (48000, 2)
     assert abs(int(samples[:, 0].max()) - 32767) < 50
 

@@ -1,11 +1,12 @@
 """The live player: a window in which one still face idles, blinks and speaks typed text with sound.
 
-Only :mod:`imagetalk.live.player` needs pygame, and it is imported on first use.
+:mod:`~imagetalk.live.clock` and :mod:`~imagetalk.live.schedule` need no pygame; the player and its
+window do, and are imported on first use.
 """
 
 from __future__ import annotations
 
-__all__ = ["LivePlayer", "LiveStats", "play"]
+__all__ = ["LivePlayer", "LiveStats", "play", "split_inputs", "find_cjk_font"]
 
 
 def __getattr__(name: str):
