@@ -9,6 +9,7 @@ os.environ["SDL_AUDIODRIVER"] = "dummy"
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
 import ast  # noqa: E402
+import dataclasses  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 from importlib import resources  # noqa: E402
@@ -258,3 +259,164 @@ def test_samples_are_resampled_to_the_mixer():
 def test_split_inputs(face_path):
     assert live.split_inputs([face_path]) == ([face_path], None)
     assert live.split_inputs([face_path, face_path, "你好"]) == ([face_path, face_path], "你好")
+
+
+# ---------------------------------------------------------------------------- the parts, without pygame
+
+
+def test_live_front_end_imports_only_pipeline_types_and_errors():
+    allowed = {"imagetalk.pipeline", "imagetalk.types", "imagetalk.errors", "imagetalk"}
+    for path in LIVE.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):  # imports inside functions too
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                assert node.level == 0, f"{path.name}: relative import"
+                names = [node.module or ""]
+            else:
+                continue
+            for name in names:
+                if name.startswith("imagetalk") and not name.startswith("imagetalk.live"):
+                    assert name in allowed, f"{path.name} imports {name}"
+
+
+def test_clock_and_schedule_need_no_pygame():
+    code = ("import sys; import imagetalk.live.clock, imagetalk.live.schedule, imagetalk.live.speaker; "
+            "assert 'pygame' not in sys.modules, 'pygame imported'")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+def test_clock_runs_pauses_and_counts_frames():
+    clock = ManualClock(now=50.0, latency_s=0.01)
+    assert clock.time == 0.0 and not clock.is_running
+    clock.start()
+    clock.advance(0.5)
+    assert clock.next_frame() == pytest.approx((0.5, 0.5))
+    clock.advance(0.25)
+    assert clock.next_frame() == pytest.approx((0.75, 0.25))
+    assert clock.heard_at() == pytest.approx(0.76)
+    clock.pause()
+    clock.advance(10.0)
+    assert clock.is_paused and clock.time == pytest.approx(0.75)
+    clock.start()
+    clock.advance(0.25)
+    assert clock.time == pytest.approx(1.0)
+    clock.time = 3.0
+    assert clock.time == pytest.approx(3.0)
+    assert clock.stop() == pytest.approx((3.0, 2 / 3.0))
+
+
+def test_wall_and_device_clocks():
+    wall = Clock()
+    wall.start()
+    assert 0.0 <= wall.time < 1.0
+    played = [0.0]
+    device = DeviceClock(lambda: played[0])
+    device.start()
+    played[0] = 0.0107  # one 512-sample buffer at 48 kHz
+    assert device.time == pytest.approx(0.0107) and device.latency_s == 0.0
+    played[0] = 0.0  # the device was reset: the face is not sent back in time
+    assert device.time == pytest.approx(0.0107)
+
+
+def fake_piece(n_syllables: int, request: int = 1, first: bool = True) -> Piece:
+    speech = next(fake_stream("媽" * n_syllables, "fake", 1.0))
+    padded = pipeline.pad_speech(speech, pipeline.lead_for(speech, STILL), 0.0)
+    return Piece(request, first, padded, pipeline.animate(padded, STILL), np.zeros((0, 1), np.int16), 0.0)
+
+
+def test_schedule_starts_now_or_queues_behind_the_sound():
+    schedule = Schedule(STILL)
+    one, two, three = fake_piece(2), fake_piece(2, 2), fake_piece(2, 3)
+    for piece in (one, two, three):
+        schedule.add(piece)
+    assert schedule.place(1.0, latency_s=0.01) == [(one, False)]  # heard from 1.01: until then it is queued
+    assert one.start_s == pytest.approx(1.01)
+    assert schedule.place(1.02, latency_s=0.01) == [(two, True)]  # three waits: the output queues one sound
+    assert two.start_s == pytest.approx(one.end_s)
+    assert schedule.sounding(1.2) is one and schedule.sounding(one.end_s + 0.01) is two
+    assert schedule.place(1.2) == []
+    assert schedule.place(two.start_s + 0.01) == [(three, True)]
+    assert three.start_s == pytest.approx(two.end_s)
+    later = three.end_s + 1.0
+    assert not schedule.busy(later) and schedule.sounding(later) is None
+    four = fake_piece(1, 4)
+    schedule.add(four)
+    assert schedule.place(later) == [(four, False)] and four.start_s == later
+
+
+def old_composite(schedule: Schedule, pieces: list[Piece], now: float) -> Timeline:
+    """What the player composed before: every piece kept shifted again, joined from scratch."""
+    kept = [piece for piece in pieces if piece.end_s + KEEP_S > now]
+    rest = Timeline(0.0, (MouthKey(0.0, "rest"),))
+    mouth = pipeline.concat([rest, *(pipeline.shift(piece.timeline, piece.start_s) for piece in kept)])
+    life = pipeline.since(schedule.idle, now - KEEP_S)
+    return pipeline.with_mouth(dataclasses.replace(life, emotions=tuple(schedule.emotions)), mouth)
+
+
+def test_incremental_timeline_poses_as_composing_from_scratch():
+    schedule = Schedule(STILL)
+    pieces, now = [], 0.5
+    for n in (3, 1, 4, 2, 5, 2):
+        piece = fake_piece(n)
+        pieces.append(piece)
+        schedule.add(piece)
+        schedule.place(now)
+        if n == 4:
+            schedule.next_emotion(now)
+        new, old = schedule.timeline(now), old_composite(schedule, pieces, now)
+        assert new.emotions == old.emotions and new.blinks_s == old.blinks_s and new.head == old.head
+        for t in np.arange(now - KEEP_S, piece.end_s + 1.0, 0.01):
+            assert mouth_weights(new, t) == pytest.approx(mouth_weights(old, t)), t
+        now = piece.end_s + (4.0 if n == 4 else 0.3)  # sometimes long enough for older pieces to drop
+    assert len(schedule.playing) < len(pieces)
+
+
+def test_a_change_of_utterance_shifts_only_the_new_piece(monkeypatch):
+    schedule = Schedule(STILL)
+    now = 0.0
+    for n in range(1, 8):  # history builds up
+        schedule.add(fake_piece(n))
+        schedule.place(now)
+        schedule.timeline(now)
+        now += 0.5 * n
+    shifted = []
+    real = pipeline.shift
+    monkeypatch.setattr(pipeline, "shift", lambda timeline, offset: shifted.append(timeline) or real(timeline, offset))
+    before = schedule.compositions
+    schedule.add(fake_piece(3))
+    schedule.place(now)
+    timeline = schedule.timeline(now)
+    assert len(shifted) == 1 and not shifted[0].head  # the new piece's mouth only
+    assert schedule.compositions == before + 1
+    assert schedule.timeline(now + 0.1) is timeline and schedule.compositions == before + 1  # nothing changed
+
+
+def test_schedule_emotions_fade_and_cycle():
+    schedule = Schedule(STILL, emotion=("happy", 0.5))
+    assert schedule.emotion == "happy"
+    seen = [schedule.next_emotion(float(t)) for t in range(len(pipeline.EMOTIONS) + 1)]
+    assert seen[-1] == "happy" and None in seen
+    timeline = schedule.timeline(len(seen) + 0.0)
+    assert timeline.emotions[-1].name == "happy" and timeline.emotions[-1].strength == 0.5
+    held = [seg for seg in timeline.emotions if seg.end_s > len(seen)]
+    assert len(held) == 1  # the others have faded out (0.3 s after each change)
+
+
+@needs_pygame
+def test_key_table_and_change_cost_are_recorded(face_path):
+    clock = FakeClock()
+    with live.LivePlayer([face_path], STILL, headless=True, clock=clock, threaded=False, stream=fake_stream,
+                         warm=False, audio=False) as player:
+        action = player.window.action_for
+        assert action(pygame.K_v, pygame.KMOD_CTRL) == "paste" and action(pygame.K_v) is None
+        assert action(pygame.K_INSERT, pygame.KMOD_SHIFT) == "paste"
+        assert action(pygame.K_m) == action(pygame.K_m, pygame.KMOD_SHIFT) == "m"
+        assert action(pygame.K_m, pygame.KMOD_CTRL) is None
+        assert action(pygame.K_ESCAPE, pygame.KMOD_CTRL) == "quit"
+        player.step()
+        player.say("你好")
+        clock.now += 0.02
+        player.step()
+        (change_ms,) = player.stats().changes_ms
+        assert 0 < change_ms < 50  # about 0.2 ms; generous for shared machines
