@@ -11,7 +11,7 @@ The player ties four parts together and has no logic of its own beyond the frame
 
 Each frame: the window's events do their actions; ``now = clock.next_frame()``; the pieces that are
 ready are placed and their sound handed to the output; the face is ``view.pose(schedule.timeline(now),
-now)``, drawn once by one :class:`~imagetalk.pipeline.FaceView` per picture. If a frame is dropped, the
+now)``, posed and drawn by one :class:`~imagetalk.pipeline.FaceView` per picture. If a frame is dropped, the
 next one is made for the current time, so lips and sound stay locked.
 
 Keys: Enter speaks the prompt, Tab switches image, F1 (or M when the prompt is empty) toggles the mask
@@ -21,7 +21,6 @@ overlay, F2 cycles emotions, Ctrl+V pastes, Esc quits. Lines typed in the termin
 from __future__ import annotations
 
 import dataclasses
-import os
 import queue
 import sys
 import threading
@@ -35,27 +34,10 @@ from imagetalk.errors import ImageTalkError
 from imagetalk.live.clock import Clock, Mixer, Silent
 from imagetalk.live.schedule import Piece, Schedule
 from imagetalk.live.speaker import LEAD_S, Speaker, whole
-from imagetalk.live.window import Window, find_cjk_font
+from imagetalk.live.window import Window, find_cjk_font, load_pygame
 from imagetalk.types import MouthKey, Speech, Timeline
 
 __all__ = ["LivePlayer", "LiveStats", "play", "split_inputs", "find_cjk_font", "LEAD_S"]
-
-
-def _pygame():
-    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-    try:
-        import pygame
-    except ImportError:
-        raise ImageTalkError("the live player needs pygame; install it with: pip install 'imagetalk[live]'"
-                             ) from None
-    return pygame
-
-
-def _dummy_drivers() -> None:
-    """SDL's drivers for no screen and no sound, unless another such driver is already chosen."""
-    for name, allowed in (("SDL_VIDEODRIVER", ("dummy", "offscreen")), ("SDL_AUDIODRIVER", ("dummy", "disk"))):
-        if os.environ.get(name) not in allowed:
-            os.environ[name] = "dummy"
 
 
 @dataclass
@@ -163,9 +145,7 @@ class LivePlayer:
                  stream: Callable[[str, str, float], Iterable[Speech]] | None = None, warm: bool = True) -> None:
         if not image_paths:
             raise ImageTalkError("no image given; name at least one face picture")
-        if headless:
-            _dummy_drivers()
-        self._pg = pg = _pygame()
+        self._pg = pg = load_pygame(headless)
         self.paths = list(image_paths)
         self.voice = voice or settings.voice
         held = settings.emotions[0] if settings.emotions else None
@@ -436,7 +416,7 @@ def play(image_paths: Sequence[str], text: str | None = None, settings: pipeline
     its exit code) if the first image cannot be read or has no face, or if
     pygame or a display is missing.
     """
-    pg = _pygame()
+    pg = load_pygame()
     try:
         player = LivePlayer(image_paths, settings, voice, seed=seed, fps=fps, size=size, headless=headless,
                             stdin=stdin and sys.stdin is not None)

@@ -9,6 +9,7 @@ are a second table, from pygame's event type to the method that takes it.
 from __future__ import annotations
 
 import contextlib
+import os
 import shutil
 import subprocess
 import threading
@@ -20,7 +21,7 @@ import numpy as np
 from imagetalk import pipeline
 from imagetalk.errors import ImageTalkError
 
-__all__ = ["Window", "KEYS", "ACTIONS", "BAR_PX", "find_cjk_font"]
+__all__ = ["Window", "KEYS", "ACTIONS", "BAR_PX", "find_cjk_font", "load_pygame"]
 
 BAR_PX = 52
 _HELP = "type Chinese, Enter speaks · Tab image · F1 mask · F2 emotion · Esc quits"
@@ -44,6 +45,27 @@ KEYS: dict[tuple[str, str | None], str | None] = {
 _MODIFIERS = ("KMOD_CTRL", "KMOD_SHIFT", "KMOD_ALT")
 #: The actions the window is given (the others are its own).
 ACTIONS = ("quit", "next_image", "toggle_overlay", "next_emotion")
+
+
+def load_pygame(headless: bool = False):
+    """pygame, imported on first use; with ``headless``, SDL's drivers for no screen and no sound.
+
+    Raises
+    ------
+    ImageTalkError
+        If pygame is not installed, with the command that installs it.
+    """
+    if headless:
+        for name, allowed in (("SDL_VIDEODRIVER", ("dummy", "offscreen")), ("SDL_AUDIODRIVER", ("dummy", "disk"))):
+            if os.environ.get(name) not in allowed:  # keep another driver without a device if one was chosen
+                os.environ[name] = "dummy"
+    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    try:
+        import pygame
+    except ImportError:
+        raise ImageTalkError("the live player needs pygame; install it with: pip install 'imagetalk[live]'"
+                             ) from None
+    return pygame
 
 
 def find_cjk_font() -> str | None:
