@@ -60,6 +60,7 @@ __all__ = [
     "frames", "offsets", "say", "video_of", "replay", "load_timeline",
     "shift", "shift_spans", "concat", "with_mouth", "since", "first_change_s",
     "write_exports", "items_json", "reading_line", "decode_text", "parse_points", "save_mask", "save_preview",
+    "draw_mask_overlay",
 ]
 
 _VIEW_NAMES = frozenset({"FaceView", "Poser", "pose_at", "output_size"})
@@ -507,6 +508,8 @@ def draw_mask_overlay(frame: np.ndarray, vertices_px: np.ndarray, view: FaceView
     For live display: drawn at the frame's own size (supersampled and scaled back, it took 20 ms a
     frame at 512 px, a third of a 60 fps loop's time). Returns a new ``(H, W, 3)`` uint8 RGB frame.
     """
+    from imagetalk.render.overlay import draw_mesh
+
     face = view.face
     height, width = frame.shape[:2]
     scale = np.array([width / face.image.shape[1], height / face.image.shape[0]])
