@@ -401,7 +401,7 @@ class PoolVoice:
         return Speech(audio, sr, items, spans, self.name)
 
 
-def build_pool(folder: str | Path, voice: object | None = None, syllables: Iterable[str] | None = None,
+def build_pool(folder: str | Path, voice: object, syllables: Iterable[str] | None = None,
                progress: Callable[[int, int, str], None] | None = None, overwrite: bool = False) -> PoolReport:
     """Fill a pool folder by having another voice say every syllable alone.
 
@@ -409,8 +409,10 @@ def build_pool(folder: str | Path, voice: object | None = None, syllables: Itera
     ----------
     folder : path
         Created if needed.
-    voice : Voice, optional
-        Who speaks; the neural voice by default (espeak if it cannot be fetched).
+    voice : Voice
+        Who speaks, e.g. ``get_voice("neural")``. The caller chooses it by name
+        (:func:`~imagetalk.speech.get_voice`): the pool is one of the voices the
+        registry makes, so it does not look voices up itself.
     syllables : iterable of str, optional
         Toned readings to make (``"ma1"``); by default every one the text front
         end can produce (about 1,900: ~420 syllables times their tones).
@@ -431,10 +433,7 @@ def build_pool(folder: str | Path, voice: object | None = None, syllables: Itera
     OutputError
         If a file cannot be written.
     """
-    from imagetalk.speech.registry import get_voice
-
     folder = Path(folder)
-    speaker = voice if voice is not None else get_voice("neural")
     wanted = tuple(syllables) if syllables is not None else toned_syllables()
     for syl in wanted:
         if baker_phones(syl) is None:
@@ -446,13 +445,13 @@ def build_pool(folder: str | Path, voice: object | None = None, syllables: Itera
         target = folder / f"{key[0]}.wav"
         if overwrite or not target.is_file():
             item = Syllable(text=syl, pinyin=syl, spoken=syl, initial="", final="", zhuyin="", word=syl)
-            speech = speaker.speak([item], 1.0)  # type: ignore[attr-defined]
+            speech = voice.speak([item], 1.0)  # type: ignore[attr-defined]
             a, b = speech.spans_s[0]
             rate = speech.sample_rate
             write_wav(target, speech.audio[int(a * rate) : int(round(b * rate))], rate)
         if progress is not None:
             progress(done, len(wanted), syl)
-    meta = {"voice": getattr(speaker, "name", ""), "sample_rate": int(getattr(speaker, "sample_rate", 0)),
-            "licence": getattr(speaker, "licence", ""), "syllables": len(wanted)}
+    meta = {"voice": getattr(voice, "name", ""), "sample_rate": int(getattr(voice, "sample_rate", 0)),
+            "licence": getattr(voice, "licence", ""), "syllables": len(wanted)}
     (folder / MANIFEST).write_text(json.dumps(meta, ensure_ascii=False, indent=1) + "\n", encoding="utf-8")
     return check_pool(folder, wanted)
