@@ -1,28 +1,133 @@
-"""The voice registry: names, listing, fallback, clause-wise speaking; espeak over every syllable."""
+"""The voice registry: names, metadata, making every voice, errors, listing, fallback, clause-wise speaking;
+espeak over every syllable."""
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 
 import numpy as np
 import pytest
 
-from imagetalk.errors import VoiceError
+from imagetalk.errors import SettingsError, VoiceError
 from imagetalk.speech import (
+    DEFAULT_VOICE,
     VOICE_NAMES,
     Voice,
     VoiceInfo,
+    VoiceSpec,
+    build_pool,
+    check_voice_name,
     get_voice,
     join_speech,
     list_voices,
+    register,
+    registry,
     speak_clauses,
     toned_syllables,
+    voice_names,
+    voices,
 )
 from imagetalk.types import Pause, Syllable
 
 
 def syl(spoken: str, word: str = "") -> Syllable:
     return Syllable(text="字", pinyin=spoken, spoken=spoken, initial="", final="", zhuyin="", word=word)
+
+
+def test_the_registry_lists_each_voice_once_with_its_metadata():
+    specs = voices()
+    assert [spec.label for spec in specs] == list(voice_names()) == ["neural", "espeak", "pool:DIR"]
+    assert len({spec.name for spec in specs}) == len(specs)
+    assert voice_names() == VOICE_NAMES and DEFAULT_VOICE in {spec.name for spec in specs}
+    for spec in specs:
+        assert isinstance(spec, VoiceSpec) and spec.note and spec.licence and "\n" not in spec.note
+        assert isinstance(spec.installed(), bool) and callable(spec.make)
+        assert spec.fallback in ("", *voice_names())
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            spec.note = "x"  # type: ignore[misc]
+    neural, espeak, pool = specs
+    # The neural voice's training data (Baker) is non-commercial as far as we know: never offer it as commercial.
+    assert neural.neural and not neural.commercial and "non-commercial" in neural.licence
+    assert neural.sample_rate == 24000 and neural.fallback == "espeak" and not neural.parametric
+    assert espeak.commercial and "GPL-3.0" in espeak.licence and espeak.sample_rate == 22050 and not espeak.neural
+    assert pool.parametric and pool.argument == "DIR" and pool.sample_rate == 0 and not pool.commercial
+
+
+@pytest.fixture(scope="module")
+def espeak_pool(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("pool")
+    build_pool(folder, get_voice("espeak"), syllables=["ni3", "ni2", "hao3"])
+    return folder
+
+
+@pytest.mark.parametrize("spec", voices(), ids=lambda spec: spec.name)
+def test_every_registered_voice_speaks(spec, espeak_pool):
+    if not spec.installed() and not spec.parametric:
+        pytest.skip(f"voice {spec.name} is not installed ({spec.install})")  # as the neural tests skip offline
+    argument = {"pool": str(espeak_pool)}.get(spec.name, "")
+    assert bool(argument) == spec.parametric, f"no test argument for voice {spec.name!r}: add one here"
+    name = f"{spec.name}:{argument}" if argument else spec.name
+    voice = get_voice(name, fallback=False)
+    assert isinstance(voice, Voice) and voice.name == name
+    assert spec.sample_rate in (0, voice.sample_rate)
+    speech = voice.speak([syl("ni3")])
+    a, b = speech.spans_s[0]
+    said = speech.audio[int(a * speech.sample_rate) : int(b * speech.sample_rate)]
+    assert len(said) and float(np.sqrt(np.mean(said.astype(np.float64) ** 2))) > 1e-3
+
+
+@pytest.mark.parametrize("name", ["robot", "", "pool", "neural:x", "espeak:", "Neural", None])
+def test_an_unknown_name_gives_one_line_listing_the_known_ones(name):
+    expected = f"unknown voice {name if isinstance(name, str) else repr(name)!r}; use one of: neural, espeak, pool:DIR"
+    with pytest.raises(VoiceError) as made:
+        get_voice(name)  # type: ignore[arg-type]
+    with pytest.raises(SettingsError) as checked:
+        check_voice_name(name)  # type: ignore[arg-type]
+    assert str(made.value) == str(checked.value) == expected
+
+
+def test_a_pool_without_its_folder_says_how_to_name_one():
+    expected = "voice 'pool:' needs a folder: use pool:DIR, e.g. pool:./my_syllables"
+    with pytest.raises(VoiceError, match="^" + expected.replace(".", r"\.") + "$"):
+        get_voice("pool:")
+    with pytest.raises(SettingsError) as checked:
+        check_voice_name(" pool: ")
+    assert str(checked.value) == expected
+
+
+@pytest.mark.parametrize("name", ["neural", "espeak", " espeak ", "pool:./my_syllables", "pool:/no/such/folder"])
+def test_check_voice_name_accepts_what_get_voice_knows(name):
+    check_voice_name(name)  # only the name: a pool's folder is looked at when the voice is made
+
+
+def test_register_adds_a_voice_everyone_then_knows(monkeypatch):
+    monkeypatch.setattr(registry, "_SPECS", dict(registry._SPECS))  # the test's voice leaves with the test
+    espeak = voices()[1]
+    spec = register(dataclasses.replace(espeak, name="quick", note="espeak under another name"))
+    assert voices()[-1] is spec and voice_names()[-1] == "quick"
+    check_voice_name("quick")
+    assert get_voice("quick").name == "espeak"
+    with pytest.raises(VoiceError, match="pool:DIR, quick$"):
+        get_voice("robot")
+    with pytest.raises(ValueError, match="registered already"):
+        register(espeak)
+    for bad in ("", "a:b", "two words", " pad"):
+        with pytest.raises(ValueError, match="one word"):
+            register(dataclasses.replace(espeak, name=bad))
+    with pytest.raises(ValueError, match="missing_argument"):
+        register(dataclasses.replace(espeak, name="bare", argument="X"))
+
+
+def test_a_voice_without_a_fallback_fails_instead(monkeypatch):
+    monkeypatch.setattr(registry, "_SPECS", dict(registry._SPECS))
+
+    def broken(_argument: str) -> Voice:
+        raise VoiceError("broken on purpose")
+
+    register(dataclasses.replace(voices()[1], name="broken", make=broken))
+    with pytest.raises(VoiceError, match="broken on purpose"):
+        get_voice("broken")
 
 
 def test_unknown_voice_lists_known_ones():

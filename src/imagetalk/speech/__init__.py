@@ -1,10 +1,12 @@
 """Speech: syllables and pauses to audio, with the exact span of every item.
 
 Voices (``get_voice(name)``): ``"neural"`` (natural, the default), ``"espeak"``
-(fast, for tests) and ``"pool:DIR"`` (the paper's pool of recorded syllables).
-Each has ``speak(items, rate=1.0) -> Speech``; :func:`speak_clauses` yields the
-speech clause by clause so playback can start early, and :func:`speak_into`
-hands the samples over clause by clause (long texts, in little memory).
+(fast, for tests) and ``"pool:DIR"`` (the paper's pool of recorded syllables);
+:func:`voices` describes each (licence, sample rate, installed or not) from the
+registry in :mod:`imagetalk.speech.registry`. Each has
+``speak(items, rate=1.0) -> Speech``; :func:`speak_clauses` yields the speech
+clause by clause so playback can start early, and :func:`speak_into` hands the
+samples over clause by clause (long texts, in little memory).
 """
 
 from imagetalk.speech._util import Joined, join_into, join_speech
@@ -16,18 +18,28 @@ from imagetalk.speech.registry import (
     VOICE_NAMES,
     Voice,
     VoiceInfo,
+    VoiceSpec,
+    check_voice_name,
     get_voice,
     list_voices,
+    register,
     speak_clauses,
     speak_into,
+    voice_names,
+    voices,
 )
 
 __all__ = [
     "DEFAULT_VOICE",
-    "VOICE_NAMES",
     "Voice",
-    "VoiceInfo",
+    "VoiceSpec",
+    "voices",
+    "voice_names",
+    "check_voice_name",
     "get_voice",
+    "register",
+    "VOICE_NAMES",
+    "VoiceInfo",
     "list_voices",
     "speak_clauses",
     "speak_into",
