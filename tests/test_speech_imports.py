@@ -8,8 +8,11 @@ made when the other needs it. The registry knows every backend; no backend knows
 from __future__ import annotations
 
 import ast
+import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 SPEECH = Path(__file__).resolve().parents[1] / "src" / "imagetalk" / "speech"
 PACKAGE = "imagetalk.speech"
@@ -104,3 +107,11 @@ def test_the_cycle_finder_sees_imports_inside_functions(tmp_path, monkeypatch):
     (tmp_path / "pool.py").write_text("def build():\n    from .registry import get_voice\n")
     monkeypatch.setattr(sys.modules[__name__], "SPEECH", tmp_path)
     assert find_cycle(import_graph()) == [f"{PACKAGE}.pool", f"{PACKAGE}.registry", f"{PACKAGE}.pool"]
+
+
+@pytest.mark.parametrize("heavy", ["ai_edge_litert", "espeakng_loader"])
+def test_importing_speech_loads_no_engine(heavy):
+    # A fresh interpreter: this one has long since loaded everything.
+    code = f"import sys, imagetalk.speech; sys.exit({heavy!r} in sys.modules)"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, f"import imagetalk.speech loaded {heavy}: {result.stderr[-500:]}"

@@ -8,8 +8,32 @@ capability" (National Taiwan University, 1998).
 >>> imagetalk.say("face.jpg", "你好，我是孫中山。").save("hello.mp4")  # doctest: +SKIP
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
 from imagetalk.errors import ImageTalkError
-from imagetalk.pipeline import Face, Settings, Video, animate, fit_face, read_face, say, speak
+
+if TYPE_CHECKING:
+    from imagetalk.pipeline import Face, Settings, Video, animate, fit_face, read_face, say, speak
 
 __all__ = ["say", "speak", "animate", "fit_face", "read_face", "Face", "Settings", "Video", "ImageTalkError"]
 __version__ = "0.1.0"
+
+# The pipeline is imported on first use of one of its names, not with the package: importing any stage
+# (`import imagetalk.speech`) runs this file first, and the pipeline pulls in every stage, numba and LiteRT
+# (most of a second).
+_FROM_PIPELINE = frozenset(__all__) - {"ImageTalkError"}
+
+
+def __getattr__(name: str) -> object:
+    if name in _FROM_PIPELINE:
+        value = getattr(importlib.import_module("imagetalk.pipeline"), name)
+        globals()[name] = value  # once found, an ordinary attribute
+        return value
+    raise AttributeError(f"module 'imagetalk' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
