@@ -154,8 +154,9 @@ def test_say_speaks_with_a_syllable_pool(tmp_path, astronaut_png, capsys):
 def test_voices_lists_all_three(capsys):
     code, out, _ = run(["voices"], capsys)
     assert code == 0
-    names = [line.split()[0] for line in out.strip().splitlines()]
-    assert names == ["neural", "espeak", "pool:DIR"]
+    lines = out.strip().splitlines()
+    assert [line.split()[0] for line in lines] == ["neural", "espeak", "pool:DIR"]
+    assert "not cleared for commercial use" in lines[0] and "commercial use ok" in lines[1]
 
 
 def test_fit_by_points_then_say(tmp_path, astronaut_png, capsys):

@@ -144,6 +144,7 @@ def test_list_voices():
     assert all(isinstance(v, VoiceInfo) for v in infos)
     neural = infos[0]
     assert neural.sample_rate == 24000 and "non-commercial" in neural.licence
+    assert [v.commercial for v in infos] == [spec.commercial for spec in voices()] == [False, True, False]
     with pytest.raises(AttributeError):
         neural.name = "x"  # frozen
 
@@ -191,3 +192,15 @@ def test_every_producible_syllable_speaks_with_espeak():
             if len(chunk) == 0 or float(np.sqrt(np.mean(chunk.astype(np.float64) ** 2))) < 1e-3:
                 silent.append(item.spoken)
     assert len(silent) < 0.01 * len(allsyl), silent[:20]
+
+
+def test_settings_check_the_voice_with_the_registry():
+    from imagetalk.pipeline import Settings
+
+    assert Settings(voice="pool:./anywhere").voice == "pool:./anywhere"
+    for name in ("robot", "pool:"):
+        with pytest.raises(SettingsError) as made:
+            Settings(voice=name)
+        with pytest.raises(SettingsError) as checked:
+            check_voice_name(name)
+        assert str(made.value) == str(checked.value)

@@ -352,7 +352,8 @@ def _main(argv: Sequence[str] | None) -> int:
 
         for info in list_voices(args.pool):
             state = "installed" if info.installed else "not installed"
-            print(f"{info.name:<10} {state:<14} {info.sample_rate:>6} Hz  {info.licence}"
+            use = "commercial use ok" if info.commercial else "not cleared for commercial use"
+            print(f"{info.name:<10} {state:<14} {info.sample_rate:>6} Hz  {use}; {info.licence}"
                   + (f"  ({info.note})" if info.note else ""))
         return 0
     if args.command == "setup":

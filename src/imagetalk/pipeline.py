@@ -54,7 +54,7 @@ from imagetalk.media.image import is_video, load_image, video_frames, write_png
 from imagetalk.media.video import frame_count, write_mp4
 from imagetalk.render.face import FaceRenderer
 from imagetalk.render.overlay import draw_mesh
-from imagetalk.speech import DEFAULT_VOICE, VOICE_NAMES, get_voice, speak_clauses, speak_into
+from imagetalk.speech import DEFAULT_VOICE, check_voice_name, get_voice, speak_clauses, speak_into
 from imagetalk.text.syllables import display_text, format_reading, to_items
 from imagetalk.types import (
     EmotionSegment,
@@ -125,8 +125,7 @@ class Settings:
             raise SettingsError(f"--fps {self.fps} is out of range; use 1 to 120 (30 is usual)")
         if self.size is not None and not 32 <= self.size <= 4096:
             raise SettingsError(f"--size {self.size} is out of range; use 32 to 4096 pixels")
-        if self.voice not in ("neural", "espeak") and not self.voice.startswith("pool:"):
-            raise SettingsError(f"unknown voice {self.voice!r}; use one of: {', '.join(VOICE_NAMES)}")
+        check_voice_name(self.voice)
 
 
 @dataclass(frozen=True, eq=False)

@@ -318,12 +318,15 @@ if DEFAULT_VOICE not in _SPECS:  # pragma: no cover - a mistake in the table abo
 VOICE_NAMES = voice_names()
 
 
-# ----------------------------------------------------------------------------- listing (older API)
+# ----------------------------------------------------------------------------- listing
 
 
 @dataclass(frozen=True)
 class VoiceInfo:
-    """One line of ``imagetalk voices``, as :func:`list_voices` gives it (older API; see :func:`voices`).
+    """One line of ``imagetalk voices``: a kind of voice, or one pool folder.
+
+    A :class:`VoiceSpec` describes a kind (``pool:DIR``); this describes what
+    is on this machine now, down to a given pool's own rate and licence.
 
     Attributes
     ----------
@@ -337,6 +340,9 @@ class VoiceInfo:
         Licence of the engine and its data.
     note : str
         One line on what it is or how to install it.
+    commercial : bool
+        True only where the licence plainly allows commercial use (never for a
+        pool folder: its recordings' terms are not known here).
     """
 
     name: str
@@ -344,12 +350,14 @@ class VoiceInfo:
     sample_rate: int
     licence: str
     note: str
+    commercial: bool = False
 
 
 def list_voices(pools: Sequence[str | Path] = ()) -> list[VoiceInfo]:
-    """The voices, whether each is installed, its sample rate and licence, read from the registry.
+    """The voices, whether each is installed, its sample rate and licence (for ``imagetalk voices``).
 
-    Nothing is downloaded or loaded: "installed" is each kind's ``installed()``.
+    Read from the registry (:func:`voices`). Nothing is downloaded or loaded:
+    "installed" is each kind's ``installed()``.
 
     Parameters
     ----------
@@ -364,7 +372,7 @@ def list_voices(pools: Sequence[str | Path] = ()) -> list[VoiceInfo]:
         note = spec.note if installed or not spec.install else spec.install
         if spec.name == DEFAULT_VOICE and installed:
             note += "; default"
-        out.append(VoiceInfo(spec.label, installed, spec.sample_rate, spec.licence, note))
+        out.append(VoiceInfo(spec.label, installed, spec.sample_rate, spec.licence, note, spec.commercial))
     for folder in pools:
         report = check_pool(folder)
         out.append(VoiceInfo(f"pool:{folder}", report.usable, report.sample_rate, report.licence, report.summary()))
