@@ -15,7 +15,7 @@ from imagetalk.animate.life import LifeSettings
 from imagetalk.animate.timing import TimingRules
 from imagetalk.errors import SettingsError
 from imagetalk.options import check_options, option
-from imagetalk.speech import DEFAULT_VOICE, VOICE_NAMES
+from imagetalk.speech import DEFAULT_VOICE, check_voice_name
 
 __all__ = ["Settings", "LifeSettings", "TimingRules", "EMOTIONS", "parse_emotions"]
 
@@ -64,8 +64,7 @@ class Settings:
         for name, _strength in self.emotions:
             if name not in EMOTIONS:
                 raise SettingsError(f"unknown emotion {name!r}; use one of {', '.join(EMOTIONS)}")
-        if self.voice not in ("neural", "espeak") and not self.voice.startswith("pool:"):
-            raise SettingsError(f"unknown voice {self.voice!r}; use one of: {', '.join(VOICE_NAMES)}")
+        check_voice_name(self.voice)
 
 
 def parse_emotions(spec: str | None) -> tuple[tuple[str, float], ...]:
