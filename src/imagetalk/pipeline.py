@@ -668,3 +668,102 @@ def save_preview(face: Face, path: str | os.PathLike[str]) -> None:
     picture = draw_mesh(face.image, face.mask.vertices_px, face.mask.triangles,
                         fixed=load_talk_mask().roles != "face")
     write_png(path, picture)
+
+
+# --------------------------------------------------------------------------- mask editing (paper §5.2, §2.1)
+# What an editor of a fitted face needs (the web app's mask and expression editors), so that no front end
+# reaches below this module. The section is kept self-contained, its imports included.
+
+from imagetalk.face.edit import drag_fitted as _drag_fitted  # noqa: E402
+from imagetalk.face.edit import fitted_box as _fitted_box  # noqa: E402
+from imagetalk.face.edit import move_box as _move_box  # noqa: E402
+from imagetalk.face.mask import signed_areas as _signed_areas  # noqa: E402
+
+try:  # face.mask gains the exact inverse of expression_to_image on another branch; until then, face.inverse
+    from imagetalk.face.mask import image_to_expression as _image_to_expression  # noqa: E402
+except ImportError:
+    from imagetalk.face.inverse import image_to_expression as _image_to_expression  # noqa: E402
+
+__all__ += ["box_of", "move_mask_box", "drag_mask", "mask_folds", "expression_from_vertices"]
+
+#: A face box ``(x, y, w, h)`` in pixels, in the face's unrolled axes.
+Box = tuple[float, float, float, float]
+
+
+def box_of(face: Face) -> Box:
+    """The mask's face box ``(x, y, w, h)`` in pixels, in the face's unrolled axes (upright: the image box)."""
+    return _fitted_box(face.mask)
+
+
+def move_mask_box(face: Face, box: Box) -> Face:
+    """The face with its mask moved and resized to ``box`` (as :func:`box_of` gives it); every vertex follows.
+
+    Parameters
+    ----------
+    face : Face
+    box : (x, y, w, h)
+        The new face box in pixels, ``w`` and ``h`` positive.
+
+    Returns
+    -------
+    Face
+        The same image; the mask keeps each vertex's place relative to the box.
+    """
+    return Face(face.image, _move_box(face.mask, box))
+
+
+def drag_mask(face: Face, index: int, to_px: tuple[float, float], force: bool = True) -> Face:
+    """The face with mask vertex ``index`` dragged to ``to_px`` (paper Figure 7); guard vertices stay.
+
+    Parameters
+    ----------
+    face : Face
+    index : int
+        A face vertex of the Talk Mask (``load_talk_mask().roles[index] == "face"``).
+    to_px : (float, float)
+        Where it is dropped, in image pixels.
+    force : bool
+        Drag with force (the vertices around follow, keeping their ratios to the box) or move this vertex only.
+
+    Returns
+    -------
+    Face
+        The same image and face box; only the vertices differ. The drag may fold triangles over
+        (see :func:`mask_folds`).
+    """
+    return Face(face.image, _drag_fitted(face.mask, load_talk_mask(), index, to_px, force))
+
+
+def mask_folds(face: Face) -> np.ndarray:
+    """Which triangles of the face's mask are turned over, as the mask file loader would refuse them.
+
+    Returns
+    -------
+    (T,) bool array
+        True for a triangle that is clockwise on screen by more than rounding (a millionth of the image's
+        area), or whose area is not finite.
+    """
+    width, height = face.mask.image_size_px
+    with np.errstate(all="ignore"):  # absurd coordinates overflow; they count as folds
+        areas = _signed_areas(face.mask.vertices_px, face.mask.triangles)
+    return ~np.isfinite(areas) | (areas < -1e-6 * width * height)
+
+
+def expression_from_vertices(face: Face, vertices_px: np.ndarray) -> np.ndarray:
+    """Offsets in mask coordinates that put the face's mask vertices at ``vertices_px``.
+
+    The inverse of posing an expression without head motion or closure: for a pool's offsets ``o``,
+    ``expression_from_vertices(face, expression_to_image(face.mask, o))`` is ``o`` up to rounding.
+
+    Parameters
+    ----------
+    face : Face
+    vertices_px : (V, 2) float array
+        Positions of every mask vertex in image pixels.
+
+    Returns
+    -------
+    (V, 2) float array
+        Offsets from the neutral face, in units of the face box, along the face's unrolled axes.
+    """
+    return _image_to_expression(face.mask, vertices_px)
