@@ -37,9 +37,12 @@ def session(client, png_bytes) -> dict:
     return response.json()
 
 
-def _speak(client, sid, **extra):
-    body = {"text": TEXT, "voice": "espeak", **extra}
-    return client.post(f"/api/s/{sid}/speak", json=body)
+def _speak(client, sid, **extra) -> list[dict]:
+    """The lines of ``POST /speak`` (NDJSON, one per part; see test_web_stream.py for the protocol)."""
+    response = client.post(f"/api/s/{sid}/speak", json={"text": TEXT, "voice": "espeak", **extra})
+    assert response.status_code == 200, response.text
+    assert response.headers["content-type"].startswith("application/x-ndjson")
+    return [json.loads(line) for line in response.text.splitlines() if line.strip()]
 
 
 def test_page_has_a_strict_content_security_policy_and_no_inline_code(client):
@@ -71,18 +74,25 @@ def test_upload_fits_the_mask_and_serves_the_image_once(client, session, astrona
     assert len(info["triangles"]) == len(MASK.triangles) and "inner_lip_upper" in info["groups"]
 
 
-def test_speak_sends_wav_and_a_small_vertex_stream_equal_to_the_pipelines_pose(client, session):
-    response = _speak(client, session["session"], jitter=0.0)
-    assert response.status_code == 200, response.text
-    body = response.json()
+def test_speak_sends_wav_and_a_small_vertex_stream(client, session):
     import base64
 
-    with wave.open(io.BytesIO(base64.b64decode(body["audio"]))) as audio:
-        seconds = audio.getnframes() / audio.getframerate()
-    assert seconds == pytest.approx(body["duration"], abs=0.01)
-    fps, offsets = decode_stream(base64.b64decode(body["stream"]))
-    assert fps == 30 and abs(len(offsets) - seconds * 30) <= 1
-    assert body["stream_bytes"] * 8 / seconds < 40_000  # a few tens of kbit/s at most, far below the MP4
+    lines = _speak(client, session["session"], jitter=0.0)
+    seconds = 0.0
+    for line in lines:
+        if line["type"] == "part":
+            with wave.open(io.BytesIO(base64.b64decode(line["audio"]))) as audio:
+                seconds += audio.getnframes() / audio.getframerate()
+    assert seconds == pytest.approx(lines[-1]["duration"], abs=0.01)
+    streams = [base64.b64decode(line["stream"]) for line in lines if line["stream"]]
+    assert {decode_stream(stream)[0] for stream in streams} == {30}
+    offsets = np.zeros((0, len(MASK.vertices), 2))
+    for line in lines:  # each line overwrites from its first frame on, as the page does
+        chunk = decode_stream(base64.b64decode(line["stream"]))[1] if line["stream"] else offsets[:0]
+        offsets = np.concatenate([offsets[:line["from_frame"]], chunk])
+    assert abs(len(offsets) - seconds * 30) <= 1
+    # A few tens of kbit/s at most (frames sent twice included), far below the MP4.
+    assert sum(len(stream) for stream in streams) * 8 / seconds < 40_000
     mouth = list(MASK.groups["inner_lip_lower"])
     assert np.abs(offsets[:, mouth, 1]).max() > 1.0, "the lower lip moves while speaking"
     assert offsets[:, MASK.roles != "face"].max() == 0.0, "the guard ring stays"
@@ -102,7 +112,7 @@ def test_idle_stream_and_video_download(client, session):
     sid = session["session"]
     idle = client.post(f"/api/s/{sid}/idle", json={"voice": "espeak", "emotion": "happy", "strength": 0.5})
     assert idle.status_code == 200 and idle.json()["duration"] == pytest.approx(10.0)
-    utterance = client.post(f"/api/s/{sid}/speak", json={"text": "你好", "voice": "espeak"}).json()
+    utterance = _speak(client, sid, text="你好")[-1]
     video = client.post(f"/api/s/{sid}/video", json={"utt": utterance["utt"]})
     assert video.status_code == 200 and video.headers["content-type"] == "video/mp4"
     assert video.content[4:8] == b"ftyp"

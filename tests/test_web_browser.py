@@ -45,7 +45,7 @@ def _shot(name: str) -> Path:
 @pytest.fixture(scope="module")
 def server(serving):
     app = create_app()
-    warm_up(("espeak",))
+    warm_up(app, ("espeak",))
     with serving(app) as url:
         yield url, app
 
@@ -140,12 +140,12 @@ def test_the_face_talks_with_sound_and_its_mouth_moves(page):
 
 
 @pytest.fixture()
-def neural():
+def neural(server):
     try:
         pipeline.speak("你好", "neural")
     except Exception as error:  # noqa: BLE001 - no models here (no network)
         pytest.skip(f"the neural voice is not available: {error}")
-    warm_up(("neural",))  # before the page opens, so that it opens its sound output at the voice's rate
+    warm_up(server[1], ("neural",))  # before the page opens, so that it opens its sound output at the voice's rate
 
 
 def _record_sound(page) -> None:
@@ -180,7 +180,8 @@ def test_parts_play_back_to_back_sample_for_sample(page, server):
     segments = result["segments"]
     assert len(segments) >= 4 and result["late"] == 0, "three clauses and the tail, each started ahead of time"
     assert result["rate"] == 22050, "the sound output runs at the voice's rate"
-    speech = app.state.sessions.get(page.evaluate("() => window.imagetalk.sid")).utterances[result["key"]].speech
+    session = app.state.imagetalk.sessions.get(page.evaluate("() => window.imagetalk.sid"))
+    speech = session.utterances[result["key"]].speech
     assert sum(seg["samples"] for seg in segments) == len(speech.audio)
     expected = (np.round(np.clip(speech.audio, -1, 1) * 32767) / 32767).astype(np.float32)
     first = int(np.argmax(np.abs(expected) > 0.01))
@@ -230,7 +231,7 @@ def test_dragging_the_box_and_a_vertex_saves_the_figure_7_mask(page, server, ast
     page.check("#edit-mask")
     page.check("#force")
     sid = page.evaluate("() => window.imagetalk.sid")
-    session = app.state.sessions.get(sid)
+    session = app.state.imagetalk.sessions.get(sid)
     auto = session.face.mask
     rect = page.locator("#overlay").bounding_box()
     scale = page.evaluate("() => window.imagetalk.scale")

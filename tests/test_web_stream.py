@@ -1,4 +1,4 @@
-"""Speech streamed part by part (``POST /api/s/{id}/speak/stream``): the protocol, and that the parts add up
+"""Speech streamed part by part (``POST /api/s/{id}/speak``): the protocol, and that the parts add up
 to exactly the whole sentence animated in one go. Real voices throughout; the timing test runs a real server."""
 
 from __future__ import annotations
@@ -22,11 +22,13 @@ from imagetalk import pipeline  # noqa: E402
 from imagetalk.face.mask import load_talk_mask  # noqa: E402
 from imagetalk.speech import join_speech  # noqa: E402
 from imagetalk.types import Speech  # noqa: E402
-from imagetalk.web.app import LEAD_S, TAIL_S, create_app, warm_up  # noqa: E402
+from imagetalk.web.app import create_app, warm_up  # noqa: E402
 from imagetalk.web.codec import decode_stream, encode_stream  # noqa: E402
+from imagetalk.web.state import WebSettings  # noqa: E402
 
 MASK = load_talk_mask()
 CLAUSES = "你好，我是孫中山。歡迎來到台灣。"
+LEAD_S, TAIL_S = WebSettings().lead_s, WebSettings().tail_s
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +68,7 @@ def _assemble(messages: list[dict]) -> np.ndarray:
 
 
 def _whole_frames(session, speech: Speech, timeline) -> np.ndarray:
-    """The vertex stream of the whole utterance in one go, as the whole-sentence ``/speak`` makes it."""
+    """The vertex stream of the whole utterance in one go, as the pipeline makes it."""
     video = pipeline.Video(session.face, speech, timeline, 30)
     return decode_stream(encode_stream(list(pipeline.offsets(video, session.view)), 30))[1]
 
@@ -74,7 +76,7 @@ def _whole_frames(session, speech: Speech, timeline) -> np.ndarray:
 @pytest.mark.parametrize("settings", [{"jitter": 1.0}, {"emotion": "happy", "strength": 0.8, "head": 2.0,
                                                         "coarticulation": "neutral"}])
 def test_parts_add_up_to_exactly_the_whole_utterance(client, sid, settings):
-    lines = _lines(client.post(f"/api/s/{sid}/speak/stream", json={"text": CLAUSES, "voice": "espeak", **settings}))
+    lines = _lines(client.post(f"/api/s/{sid}/speak", json={"text": CLAUSES, "voice": "espeak", **settings}))
     messages = _parts(lines)
     voiced = list(pipeline.speak_stream(CLAUSES, "espeak"))  # the same voice, clause by clause
     assert len(voiced) >= 3 and len(messages) == len(voiced) + 1, "one part per clause, then the silent tail"
@@ -102,7 +104,7 @@ def test_parts_add_up_to_exactly_the_whole_utterance(client, sid, settings):
     assert not sound[:lead].any() and not sound[-tail:].any() and np.abs(sound[lead:]).max() > 3000
     assert messages[-1]["duration"] == pytest.approx(position / rate, abs=1e-9)
     # What is kept for the MP4 is that very sound, and the syllables of the text.
-    session = client.app.state.sessions.get(sid)
+    session = client.app.state.imagetalk.sessions.get(sid)
     kept = session.utterances[messages[0]["utt"]]
     assert np.array_equal(np.round(np.clip(kept.speech.audio, -1, 1) * 32767).astype("<i2"), sound)
     assert kept.speech.items == tuple(i for v in voiced for i in v.items)
@@ -123,14 +125,14 @@ def test_parts_add_up_to_exactly_the_whole_utterance(client, sid, settings):
 
 
 def test_streamed_utterance_downloads_and_whole_mode_sends_one_part(client, sid):
-    messages = _lines(client.post(f"/api/s/{sid}/speak/stream", json={"text": "你好", "voice": "espeak"}))
+    messages = _lines(client.post(f"/api/s/{sid}/speak", json={"text": "你好", "voice": "espeak"}))
     video = client.post(f"/api/s/{sid}/video", json={"utt": messages[0]["utt"]})
     assert video.status_code == 200 and video.content[4:8] == b"ftyp"
-    lines = _lines(client.post(f"/api/s/{sid}/speak/stream", json={"text": CLAUSES, "voice": "espeak",
+    lines = _lines(client.post(f"/api/s/{sid}/speak", json={"text": CLAUSES, "voice": "espeak",
                                                                     "whole": True}))
     whole = _parts(lines)
     assert len(whole) == 2 and whole[1]["samples"] == round(TAIL_S * whole[1]["sample_rate"])
-    session = client.app.state.sessions.get(sid)
+    session = client.app.state.imagetalk.sessions.get(sid)
     kept = session.utterances[whole[0]["utt"]]
     raw = pipeline.speak(CLAUSES, "espeak")
     assert len(kept.speech.audio) == pytest.approx(len(pipeline.pad_speech(raw, pipeline.lead_for(raw), TAIL_S).audio),
@@ -148,22 +150,22 @@ def test_streamed_utterance_downloads_and_whole_mode_sends_one_part(client, sid)
     ({"text": "abc", "voice": "espeak"}, 400, ""),
 ])
 def test_errors_before_the_first_part_are_one_line_json(client, sid, body, status, words):
-    response = client.post(f"/api/s/{sid}/speak/stream", json=body)
+    response = client.post(f"/api/s/{sid}/speak", json=body)
     assert response.status_code == status, response.text
     message = response.json()["error"]
     assert words in message and "\n" not in message
-    gone = client.post("/api/s/nobody/speak/stream", json={"text": "你好", "voice": "espeak"})
+    gone = client.post("/api/s/nobody/speak", json={"text": "你好", "voice": "espeak"})
     assert gone.status_code == 404 and "choose the image again" in gone.json()["error"]
 
 
 def test_a_long_text_is_merged_into_fewer_parts_once_the_page_has_plenty_to_play(client, sid):
     text = "我們明天一起去公園玩，好不好？" * 40
-    lines = _lines(client.post(f"/api/s/{sid}/speak/stream", json={"text": text, "voice": "espeak",
+    lines = _lines(client.post(f"/api/s/{sid}/speak", json={"text": text, "voice": "espeak",
                                                                     "jitter": 0.0, "head": 0.0}))
     messages = _parts(lines)
     clauses = len(list(pipeline.speak_stream(text, "espeak")))
     assert 2 <= len(messages) < clauses / 2, (len(messages), clauses)
-    session = client.app.state.sessions.get(sid)
+    session = client.app.state.imagetalk.sessions.get(sid)
     kept = session.utterances[messages[0]["utt"]]
     assert sum(m["samples"] for m in messages) == len(kept.speech.audio)
     assert np.array_equal(_assemble(lines), _whole_frames(session, kept.speech, kept.timeline))
@@ -196,8 +198,9 @@ def live_server(serving):
         pipeline.speak("你好", "neural")
     except Exception as error:  # noqa: BLE001 - no models (no network): nothing to time
         pytest.skip(f"the neural voice is not available: {error}")
-    warm_up()
-    with serving(create_app()) as url:
+    app = create_app()
+    warm_up(app)
+    with serving(app) as url:
         yield url
 
 
@@ -211,7 +214,7 @@ def test_the_first_part_arrives_long_before_the_whole_sentence(live_server, png_
             first = None
             count = 0
             body = {"text": CLAUSES, "voice": "neural", "whole": whole}
-            with http.stream("POST", f"/api/s/{session}/speak/stream", json=body) as response:
+            with http.stream("POST", f"/api/s/{session}/speak", json=body) as response:
                 assert response.status_code == 200
                 for line in response.iter_lines():
                     if line.strip() and json.loads(line)["type"] == "part":
@@ -236,16 +239,16 @@ def test_the_first_part_arrives_long_before_the_whole_sentence(live_server, png_
 def test_a_prepared_first_part_is_used_once_and_the_utterance_is_still_whole(client, sid):
     body = {"text": CLAUSES, "voice": "espeak", "jitter": 0.5}
     assert client.post(f"/api/s/{sid}/speak/prepare", json=body).status_code == 204
-    lines = _lines(client.post(f"/api/s/{sid}/speak/stream", json=body))
+    lines = _lines(client.post(f"/api/s/{sid}/speak", json=body))
     assert lines[0].get("prepared") is True and lines[0]["server_ms"] < 50
     messages = _parts(lines)
     assert messages[-1]["last"] and sum(m["samples"] for m in messages) == messages[-1]["start_sample"] + \
         messages[-1]["samples"]
-    session = client.app.state.sessions.get(sid)
+    session = client.app.state.imagetalk.sessions.get(sid)
     kept = session.utterances[messages[0]["utt"]]
     assert np.array_equal(_assemble(lines), _whole_frames(session, kept.speech, kept.timeline))
     # Used once: the same request again is made afresh.
-    again = _lines(client.post(f"/api/s/{sid}/speak/stream", json=body))
+    again = _lines(client.post(f"/api/s/{sid}/speak", json=body))
     assert "prepared" not in again[0]
 
 
@@ -269,7 +272,7 @@ def test_a_prepared_first_part_is_not_used_for_anything_else(client, sid, change
         pose = client.get(f"/api/s/{sid}/expression/open").json()["vertices"]
         saved = client.post(f"/api/s/{sid}/expression/open", json={"vertices": pose})
         assert saved.status_code == 200, saved.text
-    lines = _lines(client.post(f"/api/s/{sid}/speak/stream", json=body))
+    lines = _lines(client.post(f"/api/s/{sid}/speak", json=body))
     assert "prepared" not in lines[0]
     if change in ("mask edited", "expression saved"):  # put the session back as it was
         client.post(f"/api/s/{sid}/mask/reset")
@@ -282,15 +285,16 @@ def test_preparing_refuses_what_speaking_refuses(client, sid):
     assert client.post("/api/s/nobody/speak/prepare", json={"text": "你好"}).status_code == 404
     # Text the voice cannot say is not an error until Speak, which shows it.
     assert client.post(f"/api/s/{sid}/speak/prepare", json={"text": "hello", "voice": "espeak"}).status_code == 204
-    refused = client.post(f"/api/s/{sid}/speak/stream", json={"text": "hello", "voice": "espeak"})
+    refused = client.post(f"/api/s/{sid}/speak", json={"text": "hello", "voice": "espeak"})
     assert refused.status_code == 400 and "Chinese" in refused.json()["error"]
 
 
 def test_one_first_part_at_a_time_is_made_per_face(client, sid):
-    from imagetalk.web.app import StreamRequest, _Prepared
+    from imagetalk.web.models import SpeakRequest
+    from imagetalk.web.sessions import Prepared
 
-    session = client.app.state.sessions.get(sid)
-    busy = _Prepared(StreamRequest(text="你好"), session.face, {})  # made by another request, not ready yet
+    session = client.app.state.imagetalk.sessions.get(sid)
+    busy = Prepared(SpeakRequest(text="你好"), session.face, {})  # made by another request, not ready yet
     session.prepared = busy
     refused = client.post(f"/api/s/{sid}/speak/prepare", json={"text": "您好", "voice": "espeak"})
     assert refused.status_code == 429 and "already being made" in refused.json()["error"]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import dataclasses
 import gc
 import secrets
 import threading
@@ -20,10 +21,12 @@ from typing import Any
 
 import numpy as np
 
-from imagetalk.pipeline import Face, FaceView
-from imagetalk.types import Speech, Timeline
+from imagetalk.pipeline import Face, FaceView, Settings
+from imagetalk.types import ExpressionPool, FittedMask, Speech, Timeline
+from imagetalk.web.models import SpeakRequest
+from imagetalk.web.streaming import StreamedUtterance
 
-__all__ = ["Session", "SessionStore", "Utterance"]
+__all__ = ["Session", "SessionStore", "Utterance", "Prepared"]
 
 _MAX_UNDO = 100
 _MAX_UTTERANCES = 3
@@ -35,7 +38,44 @@ class Utterance:
 
     speech: Speech
     timeline: Timeline
-    settings: Any
+    settings: Settings
+
+
+@dataclass
+class Prepared:
+    """The first part of an utterance, made from the text typed so far, before Speak was pressed.
+
+    Attributes
+    ----------
+    request : SpeakRequest
+        The body it was made for; only exactly this body may use it.
+    face : Face
+        The face its poses were made from ...
+    expressions : dict of str to (V, 2) array
+        ... and the edited expressions (edits replace these objects, so identity tells a change).
+    ready : threading.Event
+        Set once it is made, or has failed.
+    made_at : float
+        ``time.monotonic()`` when it was made.
+    utterance : StreamedUtterance or None
+        The utterance, its first part made; ``None`` if making it failed.
+    first : dict or None
+        The first part's message (see ``StreamedUtterance.first``).
+    """
+
+    request: SpeakRequest
+    face: Face
+    expressions: dict[str, np.ndarray]
+    ready: threading.Event = field(default_factory=threading.Event)
+    made_at: float = 0.0
+    utterance: StreamedUtterance | None = None
+    first: dict[str, Any] | None = None
+
+    def matches(self, session: Session, my_expressions: bool) -> bool:
+        """Whether the session's face and expressions are still those it was made with."""
+        now = session.own_expressions(my_expressions)
+        return (self.face is session.face and now.keys() == self.expressions.keys()
+                and all(now[name] is self.expressions[name] for name in now))
 
 
 @dataclass
@@ -44,15 +84,15 @@ class Session:
 
     id: str
     face: Face
-    auto_mask: Any
-    history: list[Any] = field(default_factory=list)
+    auto_mask: FittedMask
+    history: list[FittedMask] = field(default_factory=list)
     user_expressions: dict[str, np.ndarray] = field(default_factory=dict)
     utterances: OrderedDict[str, Utterance] = field(default_factory=OrderedDict)
     image_png: bytes = b""
     lock: threading.RLock = field(default_factory=threading.RLock)
     last_used: float = field(default_factory=time.monotonic)
-    #: The first part of what the page will likely speak next, made while the text was typed (web/app.py).
-    prepared: Any = None
+    #: The first part of what the page will likely speak next, made while the text was typed (web/speak.py).
+    prepared: Prepared | None = None
     _view: FaceView | None = None
 
     @property
@@ -62,19 +102,33 @@ class Session:
             self._view = FaceView.of(self.face)
         return self._view
 
-    def set_mask(self, mask: Any) -> None:
+    def own_expressions(self, mine: bool = True) -> dict[str, np.ndarray]:
+        """The expressions this session edited (a copy), or none when ``mine`` is off."""
+        return dict(self.user_expressions) if mine else {}
+
+    def posing_view(self, mine: bool = True) -> FaceView:
+        """The view to pose with: the packaged expressions, with this session's edits on top if ``mine``."""
+        view = self.view
+        if mine and self.user_expressions:
+            pool = ExpressionPool({**view.poser.pool.offsets, **self.user_expressions})
+            view = dataclasses.replace(view, poser=dataclasses.replace(view.poser, pool=pool))
+        return view
+
+    def set_mask(self, mask: FittedMask) -> None:
         """Make ``mask`` current; the previous one goes on the undo stack."""
         self.history.append(self.face.mask)
         del self.history[:-_MAX_UNDO]
         self.face = Face(self.face.image, mask)
 
     def undo(self) -> bool:
+        """Go back to the mask before the last change; False if there is none."""
         if not self.history:
             return False
         self.face = Face(self.face.image, self.history.pop())
         return True
 
     def remember(self, key: str, utterance: Utterance) -> None:
+        """Keep ``utterance`` for its MP4 under ``key``; only the last few are kept."""
         self.utterances[key] = utterance
         while len(self.utterances) > _MAX_UTTERANCES:
             self.utterances.popitem(last=False)

@@ -630,7 +630,7 @@
     setTimeout(() => { if (state.utt === u && !u.playing && u.active) say("speaking…"); }, 250);
     try {
       clearTimeout(prepareTimer); state.preparedKey = null; state.prepared = null; // used now, or not at all
-      const response = await postJSON(`/api/s/${state.sid}/speak/stream`, speakBody(text), u.controller.signal);
+      const response = await postJSON(`/api/s/${state.sid}/speak`, speakBody(text), u.controller.signal);
       u.marks.response = Math.round(performance.now() - started);
       await readLines(response, (message) => onMessage(u, message));
       if (u.active && !u.done) throw new Error("the speech stopped before its end; press Speak again");

@@ -1,0 +1,150 @@
+"""The bodies of the web API's requests, checked at the edge before any route runs.
+
+A bad body is answered 422 with one line naming the field (``web/app.py``); a value pydantic cannot
+judge (an unknown emotion) is left to :class:`imagetalk.pipeline.Settings`, whose error becomes a 400.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from imagetalk import pipeline
+from imagetalk.errors import SettingsError
+
+__all__ = ["Range", "LifeChoices", "life_choices", "CHOICES", "MAX_TEXT_CHARS", "Life", "SpeakRequest",
+           "VideoRequest", "DragRequest", "BoxRequest", "ExpressionRequest", "to_settings"]
+
+#: The longest text one Speak may send (characters).
+MAX_TEXT_CHARS = 2000
+
+
+@dataclass(frozen=True)
+class Range:
+    """A number the page may choose: its default and its bounds, both included."""
+
+    default: float
+    low: float
+    high: float
+
+
+@dataclass(frozen=True)
+class LifeChoices:
+    """What the page may choose for an utterance or the idle face.
+
+    Attributes
+    ----------
+    voices : tuple of str
+        The voices the page offers; the first is the default.
+    coarticulation : tuple of str
+        The coarticulation methods; the first is the default.
+    ranges : dict of str to Range
+        ``rate``, ``strength`` (of the emotion), ``head`` (motion) and ``jitter`` (px).
+    """
+
+    voices: tuple[str, ...]
+    coarticulation: tuple[str, ...]
+    ranges: dict[str, Range]
+
+
+def life_choices() -> LifeChoices:
+    """The web app's only copy of its voices and ranges; the request models and ``/api/info`` read them here.
+
+    They repeat what :class:`imagetalk.pipeline.Settings` accepts. Once its fields carry their choices and
+    bounds as metadata, this function reads them from there instead, and nothing else changes.
+    """
+    return LifeChoices(voices=("neural", "espeak"), coarticulation=("continuous", "neutral"),
+                       ranges={"rate": Range(1.0, 0.5, 2.0), "strength": Range(0.7, 0.0, 1.0),
+                               "head": Range(1.0, 0.0, 2.0), "jitter": Range(1.0, 0.0, 5.0)})
+
+
+CHOICES = life_choices()
+
+
+def _number(name: str) -> float:
+    """A pydantic field for the number ``name`` of :data:`CHOICES` (typed as its default for the class body)."""
+    bounds = CHOICES.ranges[name]
+    return Field(bounds.default, ge=bounds.low, le=bounds.high, allow_inf_nan=False)
+
+
+class Life(BaseModel):
+    """The switches that shape an utterance or the idle loop (the page's controls)."""
+
+    model_config = ConfigDict(extra="forbid")
+    voice: Literal[CHOICES.voices] = CHOICES.voices[0]  # type: ignore[valid-type]
+    rate: float = _number("rate")
+    emotion: str = ""
+    strength: float = _number("strength")
+    coarticulation: Literal[CHOICES.coarticulation] = CHOICES.coarticulation[0]  # type: ignore[valid-type]
+    blink: bool = True
+    head: float = _number("head")
+    jitter: float = _number("jitter")
+    #: Pose with the expressions this session edited (off: the packaged ones only).
+    my_expressions: bool = True
+
+
+class SpeakRequest(Life):
+    """``POST /speak`` and ``/speak/prepare``: the text and how to say it."""
+
+    text: str = Field(..., max_length=MAX_TEXT_CHARS)
+    #: One part holding the whole utterance, made before anything is sent (the path before streaming;
+    #: for comparisons).
+    whole: bool = False
+    #: Make it all afresh, even if its first part was prepared while the text was typed (for comparisons).
+    fresh: bool = False
+
+
+class VideoRequest(BaseModel):
+    """``POST /video``: which kept utterance to render."""
+
+    utt: str = Field(..., max_length=64)
+
+
+#: A position in image pixels; far outside any image is refused, not clipped.
+Coordinate = Annotated[float, Field(ge=-1e5, le=1e5, allow_inf_nan=False)]
+
+
+class DragRequest(BaseModel):
+    """``POST /mask/drag``: vertex ``index`` to ``(x, y)``; ``commit`` on release, else a preview."""
+
+    index: int = Field(..., ge=0, lt=10_000)
+    x: Coordinate
+    y: Coordinate
+    force: bool = True
+    commit: bool = False
+
+
+class BoxRequest(BaseModel):
+    """``POST /mask/box``: the face box ``(x, y, w, h)`` in the face's unrolled axes."""
+
+    x: Coordinate
+    y: Coordinate
+    w: float = Field(..., ge=4.0, le=1e5, allow_inf_nan=False)
+    h: float = Field(..., ge=4.0, le=1e5, allow_inf_nan=False)
+    commit: bool = False
+
+
+class ExpressionRequest(BaseModel):
+    """``POST /expression/{name}``: every mask vertex of the edited key frame, in image pixels."""
+
+    vertices: list[tuple[Coordinate, Coordinate]] = Field(..., max_length=10_000)
+
+
+def to_settings(life: Life, fps: int) -> pipeline.Settings:
+    """The pipeline's settings for ``life`` at ``fps`` frames per second.
+
+    Raises
+    ------
+    SettingsError
+        For what the models let through but the pipeline refuses (an unknown emotion); answered 400.
+    """
+    try:
+        return pipeline.Settings(
+            fps=fps, voice=life.voice, rate=life.rate,
+            timing=pipeline.TimingRules(coarticulation=life.coarticulation),
+            life=pipeline.LifeSettings(blink=life.blink, head=life.head, jitter_px=life.jitter),
+            emotions=((life.emotion, life.strength),) if life.emotion else ())
+    except ValueError as error:  # SettingsError is an ImageTalkError already; the inner dataclasses raise ValueError
+        raise SettingsError(str(error)) from None

@@ -1,0 +1,49 @@
+"""What the page asks for first: a ping, what the server offers (``/api/info``), the face upload and its picture."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, File, Response, UploadFile
+
+from imagetalk import pipeline
+from imagetalk.web.models import CHOICES, MAX_TEXT_CHARS
+from imagetalk.web.routes.expressions import expression_names
+from imagetalk.web.routes.mask import mask_json
+from imagetalk.web.state import SessionDep, StateDep, generic_mask
+from imagetalk.web.uploads import decode_face, png, read_limited
+
+__all__ = ["router"]
+
+router = APIRouter(prefix="/api")
+
+
+@router.get("/ping")
+def ping():
+    return {"ok": True}
+
+
+@router.get("/info")
+def info(state: StateDep):
+    generic = generic_mask()
+    return {"voices": list(CHOICES.voices), "sample_rates": dict(state.sample_rates),
+            "emotions": list(pipeline.EMOTIONS), "coarticulation": list(CHOICES.coarticulation),
+            "fps": state.settings.fps, "max_text": MAX_TEXT_CHARS, "max_upload": state.settings.max_upload_bytes,
+            "triangles": generic.triangles.tolist(),
+            "groups": {name: list(ids) for name, ids in generic.groups.items()},
+            "movable": (generic.roles == "face").tolist()}
+
+
+@router.post("/face")
+def upload_face(state: StateDep, file: Annotated[UploadFile, File()]):
+    limits = state.settings
+    face = decode_face(read_limited(file, limits.max_upload_bytes, "image"), limits.max_image_side)
+    session = state.sessions.create(face, png(face.image))
+    height, width = face.image.shape[:2]
+    return {"session": session.id, "width": width, "height": height, "mask": mask_json(session),
+            "expressions": expression_names(session)}
+
+
+@router.get("/s/{session_id}/image.png")
+def image(session: SessionDep):
+    return Response(session.image_png, media_type="image/png")

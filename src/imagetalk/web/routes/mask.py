@@ -1,0 +1,106 @@
+"""The mask editor (paper §5.2, Figure 7): drag a vertex, move the box, undo, reset, mask files.
+
+A move is a preview computed from the committed mask; the release commits it (a drag from start to end,
+as in Figure 7), and only a commit goes on the undo stack.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+from fastapi import APIRouter, File, Response, UploadFile
+
+from imagetalk import pipeline
+from imagetalk.errors import MaskFileError
+from imagetalk.web.models import BoxRequest, DragRequest
+from imagetalk.web.sessions import Session
+from imagetalk.web.state import SessionDep, StateDep, WebError, generic_mask
+from imagetalk.web.uploads import read_limited, without_path
+
+__all__ = ["router", "mask_json"]
+
+router = APIRouter(prefix="/api/s/{session_id}")
+
+
+def mask_json(session: Session) -> dict[str, Any]:
+    """The session's current mask as the page holds it: vertices and face box in pixels, angle, undo depth."""
+    mask = session.face.mask
+    return {"vertices": np.round(mask.vertices_px, 3).tolist(),
+            "box": [round(v, 3) for v in pipeline.box_of(session.face)],
+            "angle": mask.angle_rad, "source": mask.source, "undo": len(session.history)}
+
+
+@router.get("/mask")
+def mask(session: SessionDep):
+    return mask_json(session)
+
+
+@router.post("/mask/drag")
+def drag(session: SessionDep, request: DragRequest):
+    generic = generic_mask()
+    if request.index >= len(generic.vertices) or generic.roles[request.index] != "face":
+        raise WebError(400, f"vertex {request.index} is not a face vertex; only face vertices can be dragged")
+    with session.lock:
+        moved = pipeline.drag_mask(session.face, request.index, (request.x, request.y), request.force)
+        if request.commit:
+            # Only new folds are refused: a fold the mask had before (loaded from a file) must not block edits.
+            if (pipeline.mask_folds(moved) & ~pipeline.mask_folds(session.face)).any():
+                raise WebError(400, "that drag folds triangles over each other; drag less far, or turn on "
+                               "drag with force")
+            session.set_mask(moved.mask)
+            return mask_json(session)
+    return {"vertices": np.round(moved.mask.vertices_px, 3).tolist(), "preview": True}
+
+
+@router.post("/mask/box")
+def box(session: SessionDep, request: BoxRequest):
+    with session.lock:
+        moved = pipeline.move_mask_box(session.face, (request.x, request.y, request.w, request.h))
+        if request.commit:
+            session.set_mask(moved.mask)
+            return mask_json(session)
+    return {"vertices": np.round(moved.mask.vertices_px, 3).tolist(), "box": list(pipeline.box_of(moved)),
+            "preview": True}
+
+
+@router.post("/mask/undo")
+def undo(session: SessionDep):
+    with session.lock:
+        if not session.undo():
+            raise WebError(400, "nothing to undo")
+        return mask_json(session)
+
+
+@router.post("/mask/reset")
+def reset(session: SessionDep):
+    with session.lock:
+        session.set_mask(session.auto_mask)
+        return mask_json(session)
+
+
+@router.get("/mask.json")
+def save_mask_file(session: SessionDep):
+    with tempfile.TemporaryDirectory(prefix="imagetalk-web-") as folder:
+        path = Path(folder) / "face.mask.json"
+        pipeline.save_mask(session.face, path)
+        data = path.read_bytes()
+    return Response(data, media_type="application/json",
+                    headers={"Content-Disposition": 'attachment; filename="face.mask.json"'})
+
+
+@router.post("/mask.json")
+def load_mask_file(session: SessionDep, state: StateDep, file: Annotated[UploadFile, File()]):
+    data = read_limited(file, state.settings.max_mask_bytes, "mask file")
+    with tempfile.TemporaryDirectory(prefix="imagetalk-web-") as folder:
+        path = Path(folder) / "mask.json"
+        path.write_bytes(data)
+        try:
+            face = pipeline.fit_face(session.face.image, "the image", mask_path=path)
+        except MaskFileError as error:
+            raise WebError(400, without_path(str(error), path, "the uploaded mask")) from None
+    with session.lock:
+        session.set_mask(face.mask)
+        return mask_json(session)

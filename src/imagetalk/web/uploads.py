@@ -1,0 +1,68 @@
+"""Files the page sends (a face picture, a mask file) and the picture sent back, checked at the edge."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+from fastapi import UploadFile
+
+from imagetalk import pipeline
+from imagetalk.errors import ImageTalkError
+from imagetalk.web.codec import sniff_image
+from imagetalk.web.state import WebError
+
+__all__ = ["read_limited", "decode_face", "png", "without_path"]
+
+
+def read_limited(upload: UploadFile, limit: int, what: str) -> bytes:
+    """The upload's bytes; 413 if over ``limit`` bytes, 400 if empty (``what`` names it in the message)."""
+    data = upload.file.read(limit + 1)
+    if len(data) > limit:
+        raise WebError(413, f"the {what} is larger than {limit // (1024 * 1024)} MB; choose a smaller file")
+    if not data:
+        raise WebError(400, f"the {what} is empty; choose another file")
+    return data
+
+
+def without_path(message: str, path: Path, name: str) -> str:
+    """``message`` with the temporary ``path`` replaced by ``name``: error messages never show server paths."""
+    return message.replace(repr(str(path)), name).replace(str(path), name)
+
+
+def decode_face(data: bytes, max_side: int) -> pipeline.Face:
+    """The uploaded picture, recognized by its content, decoded and fitted with the Talk Mask.
+
+    Raises
+    ------
+    WebError
+        415 for what is not an image; 413 for a side over ``max_side`` pixels (read from the header
+        before decoding, so a small file claiming a huge picture allocates nothing); 400 for a picture
+        that cannot be read or holds no face.
+    """
+    kind, size = sniff_image(data)
+    if not kind:
+        raise WebError(415, "that file is not a PNG, JPEG, WebP, GIF or BMP image; choose a photo or drawing of a face")
+    if size is not None and max(size) > max_side:
+        raise WebError(413, f"the image is {size[0]}x{size[1]} pixels; the limit is {max_side} pixels a side")
+    with tempfile.TemporaryDirectory(prefix="imagetalk-web-") as folder:
+        path = Path(folder) / f"upload.{kind}"
+        path.write_bytes(data)
+        try:
+            image, _ = pipeline.read_face(path)
+            if max(image.shape[:2]) > max_side:
+                raise WebError(413, f"the image is {image.shape[1]}x{image.shape[0]} pixels; the limit is "
+                               f"{max_side} pixels a side")
+            return pipeline.fit_face(image, "the uploaded image")
+        except ImageTalkError as error:
+            raise WebError(400, without_path(str(error), path, "the uploaded image")) from None
+
+
+def png(image: np.ndarray) -> bytes:
+    """An RGB image as PNG bytes, at the quickest compression (made and sent once per face)."""
+    ok, encoded = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    if not ok:
+        raise WebError(500, "the image could not be encoded for the page")
+    return encoded.tobytes()
