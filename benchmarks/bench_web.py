@@ -3,10 +3,10 @@
 Starts ``imagetalk serve`` in its own process, as a user runs it (127.0.0.1, a free port), waits until it
 has loaded both voices, and uploads the astronaut photo. Then:
 
-* **Server**, over HTTP with httpx: ``GET /api/ping`` (the floor: HTTP and the framework); the old
-  whole-sentence ``POST /speak`` (its answer holds everything the page needs, so its time is the time to
-  the first part); and the streamed ``POST /speak/stream``, timed to its first line (the first part's WAV
-  and frames) and to its last. For the neural voice and espeak.
+* **Server**, over HTTP with httpx: ``GET /api/ping`` (the floor: HTTP and the framework); ``POST /speak``
+  with ``"whole": true`` (the whole sentence made first and sent as one part: the path before streaming);
+  and ``POST /speak`` streamed; each timed to its first line (the first part's WAV and frames) and to its
+  last. For the neural voice and espeak.
 * **Browser**, headless Chromium through Playwright (skipped without them): the page as a user has it,
   Speak clicked. Four paths, interleaved (``MODES``): a new sentence pasted and Speak clicked at once
   (``page.fill`` then ``page.click``: the page asks the server for the first part as the text arrives, and
@@ -32,6 +32,7 @@ Run: ``python benchmarks/bench_web.py [--runs 15] [--browser-runs 10] [--no-brow
 from __future__ import annotations
 
 import argparse
+import base64
 import json
 import shutil
 import socket
@@ -94,35 +95,30 @@ def _server(client: httpx.Client, sid: str, runs: int) -> None:
 
     bodies: dict[str, dict] = {}
 
-    def whole(voice: str):
-        def run() -> tuple[float, float, float]:
-            start = time.perf_counter()
-            response = client.post(f"/api/s/{sid}/speak", json={"text": SENTENCE, "voice": voice})
-            response.raise_for_status()
-            elapsed = (time.perf_counter() - start) * 1000
-            bodies[voice] = response.json()
-            return elapsed, elapsed, bodies[voice]["server_ms"]["voice"]
-        return run
-
-    def streamed(voice: str):
+    def speak(voice: str, whole: bool):
         def run() -> tuple[float, float, float]:
             start = time.perf_counter()
             first = None
-            voice_ms = 0.0
-            with client.stream("POST", f"/api/s/{sid}/speak/stream", json={"text": SENTENCE, "voice": voice}) as r:
+            messages = []
+            with client.stream("POST", f"/api/s/{sid}/speak", json={"text": SENTENCE, "voice": voice,
+                                                                    "whole": whole}) as r:
                 r.raise_for_status()
                 for line in r.iter_lines():
                     if line.strip():
-                        message = json.loads(line)
-                        if first is None:
-                            first, voice_ms = (time.perf_counter() - start) * 1000, message["voice_ms"]
-            return first, (time.perf_counter() - start) * 1000, voice_ms
+                        messages.append(json.loads(line))
+                        first = first or (time.perf_counter() - start) * 1000
+            end = (time.perf_counter() - start) * 1000
+            if whole:  # the sizes of the whole sentence, for the bit rate
+                bodies[voice] = {"duration": messages[-1]["duration"],
+                                 "stream_bytes": sum(len(base64.b64decode(m["stream"])) for m in messages),
+                                 "audio_bytes": sum(len(base64.b64decode(m.get("audio", ""))) for m in messages)}
+            return first, end, messages[0]["voice_ms"]
         return run
 
     calls = [("GET /api/ping (trivial)", ping)]
     for voice in ("neural", "espeak"):
-        calls += [(f"POST /speak (whole sentence), {voice}", whole(voice)),
-                  (f"POST /speak/stream, {voice}", streamed(voice))]
+        calls += [(f"POST /speak whole: true (whole sentence), {voice}", speak(voice, whole=True)),
+                  (f"POST /speak (streamed), {voice}", speak(voice, whole=False))]
     results: dict[str, list[tuple[float, float, float]]] = {name: [] for name, _ in calls}
     for _name, call in calls:
         call()  # warm
@@ -140,13 +136,13 @@ def _server(client: httpx.Client, sid: str, runs: int) -> None:
               f"{statistics.median(v[2] for v in values):.0f} ms | {statistics.median(v[1] for v in values):.1f} ms | "
               f"{statistics.median(first) / floor:.0f}x |")
     for voice in ("neural", "espeak"):
-        old = statistics.median(v[0] for v in results[f"POST /speak (whole sentence), {voice}"])
-        new = statistics.median(v[0] for v in results[f"POST /speak/stream, {voice}"])
+        old = statistics.median(v[0] for v in results[f"POST /speak whole: true (whole sentence), {voice}"])
+        new = statistics.median(v[0] for v in results[f"POST /speak (streamed), {voice}"])
         body = bodies[voice]
         kbit = body["stream_bytes"] * 8 / body["duration"] / 1000
         print(f"\n{voice}: the first part is ready after {new:.0f} ms, the whole sentence after {old:.0f} ms "
               f"(whole / streamed = {old / new:.2f}); {body['duration']:.2f} s of speech, vertex stream "
-              f"{body['stream_bytes']} B ({kbit:.1f} kbit/s), WAV {len(body['audio']) * 3 // 4 // 1024} kB")
+              f"{body['stream_bytes']} B ({kbit:.1f} kbit/s), WAV {body['audio_bytes'] // 1024} kB")
     print()
 
 

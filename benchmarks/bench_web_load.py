@@ -4,9 +4,10 @@ Run: ``python benchmarks/bench_web_load.py [--users 20] [--rounds 1] [--idle 8] 
 
 The app (``imagetalk.web.app.create_app``) is served by uvicorn in a thread of this process, so this
 process's RSS is the server's. Each simulated user (one thread, one httpx client) uploads its own face (the
-astronaut tinted by user number), speaks its own text (espeak; a different length per user), downloads the
-MP4 of that utterance and checks it: its duration must be the one its own ``speak`` reported, and the image
-the server holds for the session must be its own (no cross-talk between sessions). Latency p50/p99 per
+astronaut tinted by user number), speaks its own text (espeak; a different length per user; ``POST /speak``
+with ``"whole": true``, so the work is that of the runs before streaming), downloads the MP4 of that
+utterance and checks it: its duration must be the one its own ``speak`` reported, and the image the server
+holds for the session must be its own (no cross-talk between sessions). Latency p50/p99 per
 step, throughput, errors. After the run, sessions are left idle past ``--idle`` seconds and memory is
 measured again. Then the security probes: path traversal in every parameter, oversized upload and JSON, a
 slow-loris upload, the CSP header.
@@ -92,10 +93,13 @@ def user_run(base: str, user: int, rounds: int, results: dict, lock: threading.L
                 own = client.get(f"/api/s/{session}/image.png").content
                 text = TEXTS[(user + round_index) % len(TEXTS)] * (1 + user % 3)
                 started = time.perf_counter()
-                spoken = client.post(f"/api/s/{session}/speak", json={"text": text, "voice": "espeak"})
+                # The whole sentence in one part, as the load was measured before streaming: the same work.
+                spoken = client.post(f"/api/s/{session}/speak", json={"text": text, "voice": "espeak", "whole": True})
                 timings["speak"].append(time.perf_counter() - started)
                 spoken.raise_for_status()
-                said = spoken.json()
+                lines = [json.loads(line) for line in spoken.text.splitlines() if line.strip()]
+                errors.extend(f"user {user}: {line['error']}" for line in lines if line["type"] == "error")
+                said = {"utt": lines[-1]["utt"], "duration": lines[-1]["duration"], "fps": lines[-1]["fps"]}
                 started = time.perf_counter()
                 video = client.post(f"/api/s/{session}/video", json={"utt": said["utt"]})
                 timings["video"].append(time.perf_counter() - started)
@@ -224,7 +228,7 @@ def main() -> None:
     baseline = rss_mb()
     results = load(base, args.users, args.rounds, args.time_limit)
     peak = rss_mb()
-    store = app.state.sessions
+    store = app.state.imagetalk.sessions
     live = len(store)
     time.sleep(args.idle + 1)
     httpx.post(f"{base}/api/face", files={"file": ("z.png", face_png(99), "image/png")}, timeout=60)  # triggers expiry

@@ -173,6 +173,47 @@ def test_sessions_are_apart_expire_and_are_evicted_least_recently_used(png_bytes
     assert TestClient(create_app()).get("/static/../pyproject.toml").status_code == 404
 
 
+def test_two_apps_in_one_process_share_no_state(png_bytes):
+    from imagetalk.web.state import WebSettings
+
+    first, second = create_app(max_sessions=2), create_app(max_sessions=3, settings=WebSettings(fps=25))
+    one, two = first.state.imagetalk, second.state.imagetalk
+    assert one is not two and one.sessions is not two.sessions and one.sample_rates is not two.sample_rates
+    with TestClient(first) as a, TestClient(second) as b:
+        sid = a.post("/api/face", files={"file": ("a.png", png_bytes)}).json()["session"]
+        assert a.get(f"/api/s/{sid}/mask").status_code == 200
+        assert b.get(f"/api/s/{sid}/mask").status_code == 404, "a face uploaded to one app is unknown to the other"
+        assert (len(one.sessions), len(two.sessions)) == (1, 0)
+        assert a.get("/api/info").json()["fps"] == 30 and b.get("/api/info").json()["fps"] == 25
+        assert a.post(f"/api/s/{sid}/speak/prepare", json={"text": "你好", "voice": "espeak"}).status_code == 204
+        assert one.sessions.get(sid).prepared is not None
+        assert "espeak" in a.get("/api/info").json()["sample_rates"]
+        assert b.get("/api/info").json()["sample_rates"] == {}, "nothing has spoken in the other app"
+    # What they do share is the voices (pipeline loads each once per process), so one lock guards them.
+    assert one.voice_lock is two.voice_lock
+
+
+def test_the_web_app_imports_only_the_pipeline_and_the_shared_modules():
+    import ast
+
+    allowed = {"imagetalk.pipeline", "imagetalk.types", "imagetalk.errors", "imagetalk.files"}
+    folder = STATIC.parent
+    for path in folder.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):  # imports inside functions too
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                # ``from imagetalk import pipeline`` imports imagetalk.pipeline.
+                names = ([f"imagetalk.{alias.name}" for alias in node.names] if node.module == "imagetalk"
+                         else [node.module])
+            else:
+                continue
+            for name in names:
+                if name == "imagetalk" or name.startswith("imagetalk."):
+                    assert name in allowed or name.startswith("imagetalk.web."), \
+                        f"{path.relative_to(folder)} imports {name}"
+
+
 def test_drag_with_force_follows_figure_7_and_undo_and_reset(client, png_bytes):
     sid = client.post("/api/face", files={"file": ("a.png", png_bytes)}).json()["session"]
     auto = pipeline.fit_face(cv2.cvtColor(cv2.imdecode(np.frombuffer(png_bytes, np.uint8), 1), cv2.COLOR_BGR2RGB)).mask

@@ -142,6 +142,28 @@ def test_streamed_utterance_downloads_and_whole_mode_sends_one_part(client, sid)
     assert client.get("/api/info").json()["sample_rates"]["espeak"] == raw.sample_rate
 
 
+def test_one_speak_route_whole_and_streamed_give_the_same_frames(client, sid, monkeypatch):
+    # One run of the voice, replayed to both modes, and one seed: then only the way of sending differs.
+    pieces = list(pipeline.speak_stream(CLAUSES, "espeak"))
+    monkeypatch.setattr(pipeline, "speak_stream", lambda text, voice, rate=1.0: iter(pieces))
+    monkeypatch.setattr(pipeline, "speak", lambda text, voice, rate=1.0: join_speech(pieces))
+    monkeypatch.setattr(client.app.state.imagetalk, "seed", lambda: 1234)
+    body = {"text": CLAUSES, "voice": "espeak", "emotion": "happy", "fresh": True}
+    streamed = _lines(client.post(f"/api/s/{sid}/speak", json=body))
+    whole = _lines(client.post(f"/api/s/{sid}/speak", json={**body, "whole": True}))
+    assert len(_parts(whole)) == 2 < len(_parts(streamed)), "one part and the tail, against one per clause"
+    assert np.array_equal(_assemble(whole), _assemble(streamed))
+    sound = [np.concatenate([_pcm(m)[1] for m in _parts(lines)]) for lines in (whole, streamed)]
+    assert np.array_equal(*sound)
+    assert whole[-1]["syllables"] == streamed[-1]["syllables"] and whole[-1]["duration"] == streamed[-1]["duration"]
+    session = client.app.state.imagetalk.sessions.get(sid)
+    kept = session.utterances[whole[0]["utt"]]
+    assert kept.timeline.seed == 1234
+    assert np.array_equal(_assemble(whole), _whole_frames(session, kept.speech, kept.timeline))
+    # There is no other route to speak.
+    assert client.post(f"/api/s/{sid}/speak/stream", json=body).status_code == 404
+
+
 @pytest.mark.parametrize("body, status, words", [
     ({"text": "   ", "voice": "espeak"}, 400, "text"),
     ({"text": "字" * 2001, "voice": "espeak"}, 422, "text"),
