@@ -91,7 +91,7 @@ class Session:
     image_png: bytes = b""
     lock: threading.RLock = field(default_factory=threading.RLock)
     last_used: float = field(default_factory=time.monotonic)
-    #: The first part of what the page will likely speak next, made while the text was typed (web/speak.py).
+    #: The first part of what the page will likely speak next, made while the text was typed (web/routes/speak.py).
     prepared: Prepared | None = None
     _view: FaceView | None = None
 

@@ -47,6 +47,7 @@ def _pose(session: Session, name: str) -> np.ndarray:
 
 @router.get("/expression/{name}")
 def expression(session: SessionDep, name: str):
+    """Key frame ``name`` posed on this face, in pixels, and whether the user edited it."""
     with session.lock:
         pose = _pose(session, name)
     return {"name": name, "vertices": np.round(pose, 3).tolist(), "edited": name in session.user_expressions}
@@ -54,6 +55,7 @@ def expression(session: SessionDep, name: str):
 
 @router.post("/expression/{name}")
 def save_expression(session: SessionDep, name: str, request: ExpressionRequest):
+    """Keep the user's edit of key frame ``name`` as offsets in mask coordinates; answers the new pose."""
     with session.lock:
         shown = _pose(session, name)
         edited = np.asarray(request.vertices, dtype=np.float64)
@@ -75,6 +77,7 @@ def save_expression(session: SessionDep, name: str, request: ExpressionRequest):
 
 @router.delete("/expression/{name}")
 def forget_expression(session: SessionDep, name: str):
+    """Drop the user's edit of ``name``: the packaged expression again."""
     with session.lock:
         session.user_expressions.pop(name, None)
     return {"pool": sorted(session.user_expressions)}
@@ -82,6 +85,7 @@ def forget_expression(session: SessionDep, name: str):
 
 @router.get("/pool.json")
 def pool_file(session: SessionDep):
+    """The edited expressions as a pool file (``data/expressions.json``'s format, for ``say --pool``)."""
     if not session.user_expressions:
         raise WebError(400, "no edited expressions yet; edit a key frame and press Save expression")
     payload = {"format": "imagetalk.expressions", "version": 1,

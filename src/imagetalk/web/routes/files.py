@@ -20,11 +20,13 @@ router = APIRouter(prefix="/api")
 
 @router.get("/ping")
 def ping():
+    """Nothing: the floor of a round trip."""
     return {"ok": True}
 
 
 @router.get("/info")
 def info(state: StateDep):
+    """What the page needs before a face: voices, emotions, limits, and the mask's triangles and groups."""
     generic = generic_mask()
     return {"voices": list(CHOICES.voices), "sample_rates": dict(state.sample_rates),
             "emotions": list(pipeline.EMOTIONS), "coarticulation": list(CHOICES.coarticulation),
@@ -36,6 +38,7 @@ def info(state: StateDep):
 
 @router.post("/face")
 def upload_face(state: StateDep, file: Annotated[UploadFile, File()]):
+    """A new session for the uploaded face: its size, the fitted mask and the expressions to edit."""
     limits = state.settings
     face = decode_face(read_limited(file, limits.max_upload_bytes, "image"), limits.max_image_side)
     session = state.sessions.create(face, png(face.image))
@@ -46,4 +49,5 @@ def upload_face(state: StateDep, file: Annotated[UploadFile, File()]):
 
 @router.get("/s/{session_id}/image.png")
 def image(session: SessionDep):
+    """The picture being animated (sent once per face)."""
     return Response(session.image_png, media_type="image/png")

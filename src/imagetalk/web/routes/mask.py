@@ -35,11 +35,13 @@ def mask_json(session: Session) -> dict[str, Any]:
 
 @router.get("/mask")
 def mask(session: SessionDep):
+    """The current mask."""
     return mask_json(session)
 
 
 @router.post("/mask/drag")
 def drag(session: SessionDep, request: DragRequest):
+    """Drag one face vertex: a preview, or on ``commit`` the new mask (refused if it would fold triangles)."""
     generic = generic_mask()
     if request.index >= len(generic.vertices) or generic.roles[request.index] != "face":
         raise WebError(400, f"vertex {request.index} is not a face vertex; only face vertices can be dragged")
@@ -57,6 +59,7 @@ def drag(session: SessionDep, request: DragRequest):
 
 @router.post("/mask/box")
 def box(session: SessionDep, request: BoxRequest):
+    """Move and resize the face box: a preview, or on ``commit`` the new mask."""
     with session.lock:
         moved = pipeline.move_mask_box(session.face, (request.x, request.y, request.w, request.h))
         if request.commit:
@@ -68,6 +71,7 @@ def box(session: SessionDep, request: BoxRequest):
 
 @router.post("/mask/undo")
 def undo(session: SessionDep):
+    """The mask before the last committed change."""
     with session.lock:
         if not session.undo():
             raise WebError(400, "nothing to undo")
@@ -76,6 +80,7 @@ def undo(session: SessionDep):
 
 @router.post("/mask/reset")
 def reset(session: SessionDep):
+    """Back to the automatic fit (itself undoable)."""
     with session.lock:
         session.set_mask(session.auto_mask)
         return mask_json(session)
@@ -83,6 +88,7 @@ def reset(session: SessionDep):
 
 @router.get("/mask.json")
 def save_mask_file(session: SessionDep):
+    """The mask file (``save_fitted_mask``'s format, for ``imagetalk say --mask``) as a download."""
     with tempfile.TemporaryDirectory(prefix="imagetalk-web-") as folder:
         path = Path(folder) / "face.mask.json"
         pipeline.save_mask(session.face, path)
@@ -93,6 +99,7 @@ def save_mask_file(session: SessionDep):
 
 @router.post("/mask.json")
 def load_mask_file(session: SessionDep, state: StateDep, file: Annotated[UploadFile, File()]):
+    """Load a mask file onto this face, checked by the pipeline's loader."""
     data = read_limited(file, state.settings.max_mask_bytes, "mask file")
     with tempfile.TemporaryDirectory(prefix="imagetalk-web-") as folder:
         path = Path(folder) / "mask.json"
