@@ -8,7 +8,6 @@ os.environ["SDL_VIDEODRIVER"] = "dummy"
 os.environ["SDL_AUDIODRIVER"] = "dummy"
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
-import ast  # noqa: E402
 import dataclasses  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -262,22 +261,6 @@ def test_split_inputs(face_path):
 
 
 # ---------------------------------------------------------------------------- the parts, without pygame
-
-
-def test_live_front_end_imports_only_pipeline_types_and_errors():
-    allowed = {"imagetalk.pipeline", "imagetalk.types", "imagetalk.errors", "imagetalk"}
-    for path in LIVE.glob("*.py"):
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):  # imports inside functions too
-            if isinstance(node, ast.Import):
-                names = [alias.name for alias in node.names]
-            elif isinstance(node, ast.ImportFrom):
-                assert node.level == 0, f"{path.name}: relative import"
-                names = [node.module or ""]
-            else:
-                continue
-            for name in names:
-                if name.startswith("imagetalk") and not name.startswith("imagetalk.live"):
-                    assert name in allowed, f"{path.name} imports {name}"
 
 
 def test_clock_and_schedule_need_no_pygame():

@@ -26,7 +26,7 @@ from typing import Any
 
 from imagetalk.errors import SettingsError
 
-__all__ = ["Option", "option", "option_of", "options", "check_options"]
+__all__ = ["Option", "option", "option_of", "default_of", "options", "check_options"]
 
 
 @dataclass(frozen=True)
@@ -92,6 +92,14 @@ def option_of(cls: type, name: str) -> Option:
         if item.name == name and "option" in item.metadata:
             return item.metadata["option"]
     raise KeyError(f"{cls.__name__} has no option {name!r}")
+
+
+def default_of(cls: type, name: str) -> Any:
+    """The default of field ``name`` of the dataclass ``cls`` (its factory called, if it has one)."""
+    for item in dataclasses.fields(cls):
+        if item.name == name:
+            return item.default_factory() if item.default is dataclasses.MISSING else item.default
+    raise KeyError(f"{cls.__name__} has no field {name!r}")
 
 
 def options(cls: type) -> Iterator[tuple[dataclasses.Field, Option]]:

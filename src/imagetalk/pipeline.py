@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import importlib
 import itertools
 import json
 import os
@@ -44,6 +45,7 @@ from imagetalk.speech import (
     list_voices,
     speak_clauses,
     speak_into,
+    voices,
 )
 from imagetalk.text.decode import decode_text
 from imagetalk.text.syllables import display_text, format_reading, to_items
@@ -55,30 +57,28 @@ if TYPE_CHECKING:
 __all__ = [
     "Settings", "TimingRules", "LifeSettings", "Face", "Video", "EMOTIONS",
     "read_face", "fit_face", "expression_pool",
-    "list_voices", "ensure_neural_weights", "record_pool", "check_pool",
+    "voices", "list_voices", "ensure_neural_weights", "record_pool", "check_pool",
     "speak", "speak_stream", "pad_speech", "lead_for", "speak_padded", "animate", "idle_timeline",
     "frames", "offsets", "say", "video_of", "replay", "load_timeline",
     "shift", "shift_spans", "concat", "with_mouth", "since", "first_change_s",
-    "write_exports", "items_json", "reading_line", "decode_text", "parse_points", "save_mask", "save_preview",
-    "draw_mask_overlay",
+    "write_exports", "items_json", "reading_line", "decode_text", "save_mask", "save_preview",
 ]
 
-_VIEW_NAMES = frozenset({"FaceView", "Poser", "pose_at", "output_size"})
-__all__ += sorted(_VIEW_NAMES | {"load_talk_mask"})
+#: Names loaded on first access, from the modules that need the face stage (OpenCV) and the renderer.
+_LAZY = {**dict.fromkeys(("FaceView", "Poser", "pose_at", "output_size", "draw_mask_overlay"), "imagetalk.view"),
+         **dict.fromkeys(("Box", "box_of", "move_mask_box", "drag_mask", "mask_folds", "expression_from_vertices",
+                          "parse_points"),
+                         "imagetalk.editing"),
+         "load_talk_mask": "imagetalk.face.mask"}
+__all__ += sorted(_LAZY)
 _SENTENCE_ENDS = "。！？!?.…\n"
 _VIDEO_SCAN_S = 10.0
 
 
 def __getattr__(name: str) -> Any:
-    # The view pulls in the face stage (OpenCV): loaded only when a front end first asks for it.
-    if name in _VIEW_NAMES:
-        from imagetalk import view
-
-        return getattr(view, name)
-    if name == "load_talk_mask":
-        from imagetalk.face.mask import load_talk_mask
-
-        return load_talk_mask
+    # The view and the editors pull in the face stage (OpenCV): loaded only when a front end first asks.
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
@@ -477,13 +477,6 @@ def reading_line(text: str, script: str | None = None) -> str:
     return format_reading(items)
 
 
-def parse_points(text: str) -> tuple[tuple[float, float], ...]:
-    """Read ``--points "RX,RY;LX,LY;MRX,MRY;MLX,MLY"``: eyes and mouth corners in pixels (see :func:`fit_face`)."""
-    from imagetalk.face.mask import parse_points as parse
-
-    return parse(text)
-
-
 def save_mask(face: Face, path: str | os.PathLike[str]) -> None:
     """Save the face's fitted mask as JSON (for ``--mask``)."""
     from imagetalk.face.mask import save_fitted_mask
@@ -500,18 +493,3 @@ def save_preview(face: Face, path: str | os.PathLike[str]) -> None:
     picture = draw_mesh(face.image, face.mask.vertices_px, face.mask.triangles,
                         fixed=load_talk_mask().roles != "face")
     write_png(path, picture)
-
-
-def draw_mask_overlay(frame: np.ndarray, vertices_px: np.ndarray, view: FaceView) -> np.ndarray:
-    """The view's mask, posed at ``vertices_px`` (source-image pixels), drawn over one of its frames.
-
-    For live display: drawn at the frame's own size (supersampled and scaled back, it took 20 ms a
-    frame at 512 px, a third of a 60 fps loop's time). Returns a new ``(H, W, 3)`` uint8 RGB frame.
-    """
-    from imagetalk.render.overlay import draw_mesh
-
-    face = view.face
-    height, width = frame.shape[:2]
-    scale = np.array([width / face.image.shape[1], height / face.image.shape[0]])
-    return draw_mesh(frame, (vertices_px + 0.5) * scale - 0.5, face.mask.triangles, fixed=~view.poser.moving,
-                     supersample=False)

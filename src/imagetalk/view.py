@@ -24,7 +24,7 @@ from imagetalk.types import ExpressionPool, Face, Timeline
 if TYPE_CHECKING:
     from imagetalk.render.face import FaceRenderer
 
-__all__ = ["FaceView", "Poser", "pose_at", "output_size"]
+__all__ = ["FaceView", "Poser", "pose_at", "output_size", "draw_mask_overlay"]
 
 _MAX_DEFAULT_SIDE = 1920
 #: Mouth shapes that close the lips: emotions may not part the lips while these are shown.
@@ -175,3 +175,18 @@ class FaceView:
         """The widest gap between the inner lips, in source pixels (0 when they meet)."""
         pairs = self.poser.lip_pairs
         return float(np.linalg.norm(vertices_px[pairs[:, 1]] - vertices_px[pairs[:, 0]], axis=1).max())
+
+
+def draw_mask_overlay(frame: np.ndarray, vertices_px: np.ndarray, view: FaceView) -> np.ndarray:
+    """The view's mask, posed at ``vertices_px`` (source-image pixels), drawn over one of its frames.
+
+    For live display: drawn at the frame's own size (supersampled and scaled back, it took 20 ms a
+    frame at 512 px, a third of a 60 fps loop's time). Returns a new ``(H, W, 3)`` uint8 RGB frame.
+    """
+    from imagetalk.render.overlay import draw_mesh
+
+    face = view.face
+    height, width = frame.shape[:2]
+    scale = np.array([width / face.image.shape[1], height / face.image.shape[0]])
+    return draw_mesh(frame, (vertices_px + 0.5) * scale - 0.5, face.mask.triangles, fixed=~view.poser.moving,
+                     supersample=False)
