@@ -162,8 +162,9 @@ MODES = {
 
 def _speak(page, mode: str, run: int = 0, watch: bool = False) -> dict:
     """Speak as ``mode`` says (see MODES) and return the page's marks."""
-    page.evaluate(f"() => {{ window.imagetalk.whole = {str(mode == 'whole').lower()}; "
-                  f"window.imagetalk.prepare = {str(mode in ('pasted', 'typed')).lower()}; }}")
+    # The comparison switches, behind the page's debug flag (web/static/debug.js).
+    page.evaluate(f"() => {{ window.imagetalkDebug = Object.assign(window.imagetalkDebug || {{}}, "
+                  f"{{ whole: {str(mode == 'whole').lower()}, prepare: {str(mode in ('pasted', 'typed')).lower()} }}); }}")
     text = PASTED[run % len(PASTED)] if mode == "pasted" else SENTENCE
     if page.input_value("#text") != text or mode == "pasted":
         page.fill("#text", text)  # an input event, as a paste makes: the page asks for the first part at once

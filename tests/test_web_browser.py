@@ -211,8 +211,8 @@ def test_speak_uses_the_first_part_made_while_the_text_was_typed(page):
     result = _speak_and_wait(page, "今天天氣很好。")
     assert result["marks"]["prepared"] is True and result["marks"]["server"] < 100, result["marks"]
     assert result["duration"] > 1.0 and result["late"] == 0
-    # Switched off (for comparisons), Speak makes it all afresh.
-    page.evaluate("() => { window.imagetalk.prepare = false; }")
+    # Switched off (a comparison switch, behind the page's debug flag), Speak makes it all afresh.
+    page.evaluate("() => { window.imagetalkDebug = { prepare: false }; }")
     assert _speak_and_wait(page, "今天天氣很好。")["marks"]["prepared"] is False
 
 

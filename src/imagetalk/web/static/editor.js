@@ -1,0 +1,236 @@
+// The editors on the stage's overlay canvas: the mask (paper §5.2, Figure 7: move or resize its box, drag a
+// vertex with or without force, undo, reset, save and load) and the expression key frames (paper §2.1).
+//
+// The server does the editing (face.edit); while a drag goes on, its answers are shown as a preview, and the
+// drag's end commits it. The stage asks `base()` for the mask to draw on, `expr` for a key frame being edited.
+
+import * as api from "./api.js";
+import { $, clearError, download, say } from "./ui.js";
+
+export class Editor {
+  // `info`: the server's /api/info (triangles, movable); `onChange()`: the mask or the pool changed.
+  constructor({ info, onChange }) {
+    this.info = info; this.onChange = onChange;
+    this.sid = null; this.scale = 1; // the face, and its image pixels to CSS pixels
+    this.neutral = null; this.box = null; this.angle = 0; this.undo = 0; // the mask as the server has it
+    this.preview = null; this.previewBox = null; this.dragging = null; // a drag under way
+    this.expr = null; this.exprName = ""; // the key frame being edited
+    this.inFlight = false; this.pending = null; // one edit request at a time; the latest waiting
+  }
+
+  setFace(face, mask, expressions) {
+    this.sid = face.sid; this.scale = face.scale;
+    this.expr = null; this.preview = null;
+    $("edit-expr").checked = false;
+    this.apply(mask);
+    this.fillExpressions(expressions);
+  }
+
+  apply(mask) {
+    this.neutral = Float32Array.from(mask.vertices.flat());
+    this.box = mask.box; this.angle = mask.angle; this.undo = mask.undo; this.preview = null;
+    this.updateButtons();
+  }
+
+  updateButtons() { $("undo").disabled = !this.sid || !this.undo; }
+
+  // The mask the face is drawn on: the drag's preview while there is one.
+  base() { return this.preview || this.neutral; }
+
+  // Nothing is being edited (the idle face may be drawn less often).
+  still() { return !this.dragging && !this.preview && !this.expr; }
+
+  attach(overlay) {
+    overlay.addEventListener("pointerdown", (e) => this.pointerDown(e));
+    overlay.addEventListener("pointermove", (e) => this.pointerMove(e));
+    overlay.addEventListener("pointerup", (e) => this.pointerUp(e));
+    overlay.addEventListener("pointercancel", () => { this.dragging = null; this.preview = null; });
+  }
+
+  // ------------------------------------------------------------------ dragging
+
+  imagePoint(event) {
+    const rect = $("overlay").getBoundingClientRect();
+    return [(event.clientX - rect.left) / this.scale, (event.clientY - rect.top) / this.scale];
+  }
+
+  // Image coordinates into the box's own (unrotated) frame.
+  unroll([x, y]) {
+    const c = Math.cos(this.angle), s = Math.sin(this.angle);
+    return [c * x + s * y, -s * x + c * y];
+  }
+
+  nearestVertex(v, p, radius) {
+    let best = -1, bestD = radius;
+    const movable = this.info.movable;
+    for (let i = 0; i < movable.length; i++) {
+      if (!movable[i]) continue;
+      const d = Math.hypot(v[2 * i] - p[0], v[2 * i + 1] - p[1]);
+      if (d < bestD) { best = i; bestD = d; }
+    }
+    return best;
+  }
+
+  async sendEdit(request) {
+    if (this.inFlight && !request.body.commit) { this.pending = request; return; }
+    this.inFlight = true;
+    try {
+      const body = await api.editMask(this.sid, request.kind, request.body);
+      if (request.body.commit) { this.apply(body); this.onChange(); } else if (this.dragging) {
+        this.preview = Float32Array.from(body.vertices.flat());
+        if (body.box) this.previewBox = body.box;
+      }
+    } catch (_) { this.preview = null; } finally {
+      this.inFlight = false;
+      if (this.pending) { const next = this.pending; this.pending = null; this.sendEdit(next); }
+    }
+  }
+
+  pointerDown(event) {
+    if (!this.sid) return;
+    const p = this.imagePoint(event), radius = 8 / this.scale;
+    if (this.expr) {
+      const index = this.nearestVertex(this.expr, p, radius);
+      if (index >= 0) this.dragging = { kind: "expr", index };
+    } else if ($("edit-mask").checked) {
+      const index = this.nearestVertex(this.neutral, p, radius);
+      const [x, y, w, h] = this.box, q = this.unroll(p);
+      const corners = [[x, y], [x + w, y], [x + w, y + h], [x, y + h]];
+      const corner = corners.findIndex(([cx, cy]) => Math.hypot(cx - q[0], cy - q[1]) < 10 / this.scale);
+      if (corner >= 0) this.dragging = { kind: "resize", corner, fixed: corners[(corner + 2) % 4] };
+      else if (index >= 0) this.dragging = { kind: "vertex", index };
+      else if (q[0] > x && q[0] < x + w && q[1] > y && q[1] < y + h) this.dragging = { kind: "move", start: q, box: [...this.box] };
+    }
+    if (this.dragging) { $("overlay").setPointerCapture(event.pointerId); event.preventDefault(); }
+  }
+
+  dragRequest(event, commit) {
+    const d = this.dragging, p = this.imagePoint(event);
+    if (d.kind === "vertex") return { kind: "drag", body: { index: d.index, x: p[0], y: p[1], force: $("force").checked, commit } };
+    const q = this.unroll(p);
+    let box;
+    if (d.kind === "move") box = [d.box[0] + q[0] - d.start[0], d.box[1] + q[1] - d.start[1], d.box[2], d.box[3]];
+    else {
+      const x0 = Math.min(q[0], d.fixed[0]), y0 = Math.min(q[1], d.fixed[1]);
+      box = [x0, y0, Math.max(8, Math.abs(q[0] - d.fixed[0])), Math.max(8, Math.abs(q[1] - d.fixed[1]))];
+    }
+    return { kind: "box", body: { x: box[0], y: box[1], w: box[2], h: box[3], commit } };
+  }
+
+  pointerMove(event) {
+    const d = this.dragging;
+    if (!d) return;
+    if (d.kind === "expr") {
+      const p = this.imagePoint(event);
+      this.expr[2 * d.index] = p[0]; this.expr[2 * d.index + 1] = p[1]; // move_vertex: this vertex only
+      return;
+    }
+    this.sendEdit(this.dragRequest(event, false));
+  }
+
+  pointerUp(event) {
+    const d = this.dragging;
+    if (!d) return;
+    if (d.kind !== "expr") {
+      this.pending = null;
+      this.sendEdit(this.dragRequest(event, true)).finally(() => { this.preview = null; this.previewBox = null; });
+    }
+    this.dragging = null;
+  }
+
+  // ------------------------------------------------------------------ the overlay
+
+  boxCorners() {
+    const [x, y, w, h] = (this.dragging && this.previewBox) || this.box, c = Math.cos(this.angle), s = Math.sin(this.angle);
+    return [[x, y], [x + w, y], [x + w, y + h], [x, y + h]].map(([u, v]) => [c * u - s * v, s * u + c * v]);
+  }
+
+  // The mesh, its movable vertices and (while the mask is edited) its box, over the face just drawn at `pos`.
+  drawOverlay(pos, base) {
+    const canvas = $("overlay"), ctx = canvas.getContext("2d"), s = this.scale;
+    ctx.clearRect(0, 0, canvas.width, canvas.height);
+    const editingMask = $("edit-mask").checked && !this.expr;
+    if (!$("show-mask").checked && !editingMask && !this.expr) return;
+    const v = this.expr ? pos : base, movable = this.info.movable;
+    ctx.lineWidth = 1; ctx.strokeStyle = "rgba(120,255,160,0.55)"; ctx.beginPath();
+    for (const [a, b, c] of this.info.triangles) {
+      ctx.moveTo(v[2 * a] * s, v[2 * a + 1] * s); ctx.lineTo(v[2 * b] * s, v[2 * b + 1] * s);
+      ctx.lineTo(v[2 * c] * s, v[2 * c + 1] * s); ctx.closePath();
+    }
+    ctx.stroke();
+    ctx.fillStyle = "rgba(255,230,80,0.9)";
+    for (let i = 0; i < movable.length; i++) if (movable[i]) ctx.fillRect(v[2 * i] * s - 1.5, v[2 * i + 1] * s - 1.5, 3, 3);
+    if (this.dragging && this.dragging.kind === "vertex") {
+      const i = this.dragging.index; ctx.fillStyle = "#f33";
+      ctx.beginPath(); ctx.arc(v[2 * i] * s, v[2 * i + 1] * s, 4, 0, 2 * Math.PI); ctx.fill();
+    }
+    if (editingMask && this.box) {
+      const corners = this.boxCorners();
+      ctx.strokeStyle = "#3af"; ctx.lineWidth = 2; ctx.beginPath();
+      corners.forEach(([x, y], k) => (k ? ctx.lineTo(x * s, y * s) : ctx.moveTo(x * s, y * s)));
+      ctx.closePath(); ctx.stroke(); ctx.fillStyle = "#3af";
+      for (const [x, y] of corners) ctx.fillRect(x * s - 5, y * s - 5, 10, 10);
+    }
+  }
+
+  // ------------------------------------------------------------------ the mask's buttons (failures are shown by api.js)
+
+  async undoEdit() { try { this.apply(await api.undoMask(this.sid)); this.onChange(); } catch (_) { /* shown */ } }
+
+  async resetEdit() { try { this.apply(await api.resetMask(this.sid)); this.onChange(); } catch (_) { /* shown */ } }
+
+  async saveMaskFile() { try { download(await api.maskFile(this.sid), "face.mask.json"); } catch (_) { /* shown */ } }
+
+  async loadMaskFile(file) {
+    if (!file || !this.sid) return;
+    try {
+      this.apply(await api.loadMaskFile(this.sid, file));
+      clearError(); say(`mask loaded from ${file.name}`); this.onChange();
+    } catch (_) { /* shown */ }
+  }
+
+  // ------------------------------------------------------------------ expressions (paper §2.1)
+
+  fillExpressions(names) {
+    const select = $("expr-name");
+    select.replaceChildren();
+    for (const [group, list] of Object.entries(names)) {
+      const optgroup = document.createElement("optgroup"); optgroup.label = group;
+      for (const name of list) { const o = document.createElement("option"); o.value = o.textContent = name; optgroup.append(o); }
+      select.append(optgroup);
+    }
+    select.value = "open";
+  }
+
+  async showExpression() {
+    const on = $("edit-expr").checked && this.sid;
+    for (const id of ["save-expr", "forget-expr"]) $(id).disabled = !on;
+    if (!on) { this.expr = null; return; }
+    const body = await api.expression(this.sid, $("expr-name").value);
+    this.expr = Float32Array.from(body.vertices.flat()); this.exprName = body.name;
+    say(`editing key frame “${body.name}”${body.edited ? " (your edit)" : ""}: drag vertices, then Save expression`);
+  }
+
+  async saveExpression() {
+    const vertices = [];
+    for (let i = 0; i < this.expr.length; i += 2) vertices.push([this.expr[i], this.expr[i + 1]]);
+    const body = await api.saveExpression(this.sid, this.exprName, vertices);
+    this.expr = Float32Array.from(body.vertices.flat());
+    this.showPool(body.pool); this.onChange();
+    say(`saved “${body.name}” into your expression pool; speech now uses it`);
+  }
+
+  async forgetExpression() {
+    try {
+      this.showPool((await api.forgetExpression(this.sid, this.exprName)).pool);
+      await this.showExpression(); this.onChange();
+    } catch (_) { /* shown */ }
+  }
+
+  async downloadPool() { try { download(await api.poolFile(this.sid), "my_expressions.json"); } catch (_) { /* shown */ } }
+
+  showPool(pool) {
+    $("pool-list").textContent = pool.length ? `your pool: ${pool.join(", ")}` : "";
+    $("download-pool").disabled = !pool.length;
+  }
+}

@@ -1,0 +1,131 @@
+// The face renderers: the Talk Mask's triangles, textured with the picture and warped to the positions
+// given, plus the dark mouth interior. WebGL when the browser has it, else a 2D canvas.
+//
+// createRenderer(canvas, image, triangles, width, height) → { kind, software, draw(pos, uv, mouthFan, alpha) }:
+// `pos` the vertices in image pixels, `uv` their texture coordinates, `mouthFan` a triangle fan in image
+// pixels (or null) drawn with opacity `alpha`. `software`: drawn without a GPU (each frame then costs much
+// of a core, and the idle face is drawn less often).
+
+const VERTEX_SHADER = `
+  attribute vec2 aPos; attribute vec2 aUv; uniform vec2 uSize; varying vec2 vUv;
+  void main() { vec2 c = (aPos + 0.5) / uSize * 2.0 - 1.0; gl_Position = vec4(c.x, -c.y, 0.0, 1.0); vUv = aUv; }`;
+const TEXTURE_SHADER = `
+  precision mediump float; uniform sampler2D uTex; varying vec2 vUv;
+  void main() { gl_FragColor = texture2D(uTex, vUv); }`;
+const COLOUR_SHADER = `
+  precision mediump float; uniform vec4 uColour; varying vec2 vUv;
+  void main() { gl_FragColor = uColour; }`;
+
+function compile(gl, vertexSource, fragmentSource) {
+  const program = gl.createProgram();
+  for (const [type, source] of [[gl.VERTEX_SHADER, vertexSource], [gl.FRAGMENT_SHADER, fragmentSource]]) {
+    const shader = gl.createShader(type);
+    gl.shaderSource(shader, source); gl.compileShader(shader);
+    if (!gl.getShaderParameter(shader, gl.COMPILE_STATUS)) throw new Error(gl.getShaderInfoLog(shader));
+    gl.attachShader(program, shader);
+  }
+  gl.bindAttribLocation(program, 0, "aPos"); gl.bindAttribLocation(program, 1, "aUv");
+  gl.linkProgram(program);
+  if (!gl.getProgramParameter(program, gl.LINK_STATUS)) throw new Error(gl.getProgramInfoLog(program));
+  return program;
+}
+
+function webglRenderer(canvas, image, triangles, width, height) {
+  // Drawn without a GPU? A context the browser itself calls slow is refused at first; Chromium's SwiftShader
+  // is not (headless Chromium draws with it), so the renderer's name is asked too.
+  const options = { preserveDrawingBuffer: true, premultipliedAlpha: false, antialias: true };
+  let gl = canvas.getContext("webgl", { ...options, failIfMajorPerformanceCaveat: true }), software = false;
+  if (!gl) { gl = canvas.getContext("webgl", options); software = true; }
+  if (!gl) return null;
+  const info = gl.getExtension("WEBGL_debug_renderer_info");
+  const name = String(gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
+  software = software || /swiftshader|llvmpipe|softpipe|software|basic render/i.test(name);
+  const textured = compile(gl, VERTEX_SHADER, TEXTURE_SHADER);
+  const coloured = compile(gl, VERTEX_SHADER, COLOUR_SHADER);
+  const texture = gl.createTexture();
+  gl.bindTexture(gl.TEXTURE_2D, texture);
+  gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGB, gl.RGB, gl.UNSIGNED_BYTE, image);
+  for (const [key, value] of [[gl.TEXTURE_MIN_FILTER, gl.LINEAR], [gl.TEXTURE_MAG_FILTER, gl.LINEAR],
+    [gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE], [gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE]]) gl.texParameteri(gl.TEXTURE_2D, key, value);
+  const index = gl.createBuffer();
+  gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, index);
+  gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, new Uint16Array(triangles.flat()), gl.STATIC_DRAW);
+  const count = triangles.length * 3;
+  const positions = gl.createBuffer(), uvs = gl.createBuffer(), mouth = gl.createBuffer();
+  // The whole picture first, unwarped: the mesh covers only the head and its guard ring.
+  const W = width - 0.5, H = height - 0.5;
+  const quadPos = gl.createBuffer(), quadUv = gl.createBuffer();
+  gl.bindBuffer(gl.ARRAY_BUFFER, quadPos);
+  gl.bufferData(gl.ARRAY_BUFFER, new Float32Array([-0.5, -0.5, W, -0.5, -0.5, H, W, H]), gl.STATIC_DRAW);
+  gl.bindBuffer(gl.ARRAY_BUFFER, quadUv);
+  gl.bufferData(gl.ARRAY_BUFFER, new Float32Array([0, 0, 1, 0, 0, 1, 1, 1]), gl.STATIC_DRAW);
+  return {
+    kind: "webgl", software,
+    draw(pos, uv, mouthFan, alpha) {
+      gl.viewport(0, 0, canvas.width, canvas.height);
+      gl.clearColor(0, 0, 0, 1); gl.clear(gl.COLOR_BUFFER_BIT);
+      gl.useProgram(textured);
+      gl.uniform2f(gl.getUniformLocation(textured, "uSize"), width, height);
+      gl.enableVertexAttribArray(0); gl.enableVertexAttribArray(1);
+      gl.bindBuffer(gl.ARRAY_BUFFER, quadPos); gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 0, 0);
+      gl.bindBuffer(gl.ARRAY_BUFFER, quadUv); gl.vertexAttribPointer(1, 2, gl.FLOAT, false, 0, 0);
+      gl.drawArrays(gl.TRIANGLE_STRIP, 0, 4);
+      gl.bindBuffer(gl.ARRAY_BUFFER, positions); gl.bufferData(gl.ARRAY_BUFFER, pos, gl.DYNAMIC_DRAW);
+      gl.enableVertexAttribArray(0); gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 0, 0);
+      gl.bindBuffer(gl.ARRAY_BUFFER, uvs); gl.bufferData(gl.ARRAY_BUFFER, uv, gl.DYNAMIC_DRAW);
+      gl.enableVertexAttribArray(1); gl.vertexAttribPointer(1, 2, gl.FLOAT, false, 0, 0);
+      gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, index);
+      gl.drawElements(gl.TRIANGLES, count, gl.UNSIGNED_SHORT, 0);
+      if (mouthFan && alpha > 0) {
+        gl.useProgram(coloured);
+        gl.uniform2f(gl.getUniformLocation(coloured, "uSize"), width, height);
+        gl.uniform4f(gl.getUniformLocation(coloured, "uColour"), 0.16, 0.04, 0.05, alpha);
+        gl.enable(gl.BLEND); gl.blendFunc(gl.SRC_ALPHA, gl.ONE_MINUS_SRC_ALPHA);
+        gl.bindBuffer(gl.ARRAY_BUFFER, mouth); gl.bufferData(gl.ARRAY_BUFFER, mouthFan, gl.DYNAMIC_DRAW);
+        gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 0, 0);
+        gl.disableVertexAttribArray(1); gl.vertexAttrib2f(1, 0, 0);
+        gl.drawArrays(gl.TRIANGLE_FAN, 0, mouthFan.length / 2);
+        gl.disable(gl.BLEND);
+      }
+    },
+  };
+}
+
+// Without WebGL: every triangle drawn as a clipped affine drawImage.
+function canvasRenderer(canvas, image, triangles, width, height) {
+  const ctx = canvas.getContext("2d");
+  return {
+    kind: "2d", software: true,
+    draw(pos, uv, mouthFan, alpha) {
+      const s = canvas.width / width, W = width, H = height;
+      ctx.setTransform(1, 0, 0, 1, 0, 0); ctx.drawImage(image, 0, 0, canvas.width, canvas.height);
+      for (const [a, b, c] of triangles) {
+        const u0 = uv[2 * a] * W, v0 = uv[2 * a + 1] * H, u1 = uv[2 * b] * W, v1 = uv[2 * b + 1] * H;
+        const u2 = uv[2 * c] * W, v2 = uv[2 * c + 1] * H;
+        const x0 = pos[2 * a] * s, y0 = pos[2 * a + 1] * s, x1 = pos[2 * b] * s, y1 = pos[2 * b + 1] * s;
+        const x2 = pos[2 * c] * s, y2 = pos[2 * c + 1] * s;
+        const det = (u1 - u0) * (v2 - v0) - (u2 - u0) * (v1 - v0);
+        if (Math.abs(det) < 1e-9) continue;
+        const ma = ((x1 - x0) * (v2 - v0) - (x2 - x0) * (v1 - v0)) / det;
+        const mb = ((y1 - y0) * (v2 - v0) - (y2 - y0) * (v1 - v0)) / det;
+        const mc = ((x2 - x0) * (u1 - u0) - (x1 - x0) * (u2 - u0)) / det;
+        const md = ((y2 - y0) * (u1 - u0) - (y1 - y0) * (u2 - u0)) / det;
+        ctx.save(); ctx.beginPath();
+        const cx = (x0 + x1 + x2) / 3, cy = (y0 + y1 + y2) / 3, grow = (x, c) => x + Math.sign(x - c) * 0.5;
+        ctx.moveTo(grow(x0, cx), grow(y0, cy)); ctx.lineTo(grow(x1, cx), grow(y1, cy)); ctx.lineTo(grow(x2, cx), grow(y2, cy));
+        ctx.closePath(); ctx.clip();
+        ctx.setTransform(ma, mb, mc, md, x0 - ma * u0 - mc * v0, y0 - mb * u0 - md * v0);
+        ctx.drawImage(image, 0, 0); ctx.restore();
+      }
+      if (mouthFan && alpha > 0) {
+        ctx.fillStyle = `rgba(41,10,13,${alpha})`; ctx.beginPath();
+        for (let i = 2; i < mouthFan.length; i += 2) ctx.lineTo(mouthFan[i] * s, mouthFan[i + 1] * s);
+        ctx.closePath(); ctx.fill();
+      }
+    },
+  };
+}
+
+export function createRenderer(canvas, image, triangles, width, height) {
+  return webglRenderer(canvas, image, triangles, width, height) || canvasRenderer(canvas, image, triangles, width, height);
+}

@@ -1,0 +1,78 @@
+// What the server sends for the motion: the ITWS vertex stream (imagetalk/web/codec.py), an utterance's
+// stream growing part by part, and the NDJSON lines of /speak/stream.
+//
+// A stream is { fps, frames, n, data, duration }: `data` holds `frames` frames of `n` numbers (x, y per
+// vertex, the offset from the neutral mask in image pixels), frame after frame.
+
+export function fromBase64(text) {
+  const raw = atob(text);
+  const bytes = new Uint8Array(raw.length);
+  for (let i = 0; i < raw.length; i++) bytes[i] = raw.charCodeAt(i);
+  return bytes;
+}
+
+// The ITWS stream: header, then deflated per-vertex frame differences.
+export async function decodeStream(b64) {
+  const bytes = fromBase64(b64);
+  const view = new DataView(bytes.buffer);
+  const magic = String.fromCharCode(...bytes.slice(0, 4));
+  if (magic !== "ITWS") throw new Error("not a vertex stream");
+  const width = view.getUint8(5), vertices = view.getUint16(6, true), frames = view.getUint32(8, true);
+  const fps = view.getFloat32(12, true), step = view.getFloat32(16, true);
+  const inflated = await new Response(new Blob([bytes.slice(20)]).stream()
+    .pipeThrough(new DecompressionStream("deflate"))).arrayBuffer();
+  const values = width === 1 ? new Int8Array(inflated) : new Int16Array(inflated);
+  const n = vertices * 2;
+  const data = new Float32Array(frames * n);
+  for (let k = 0; k < n; k++) {
+    let sum = 0;
+    for (let f = 0; f < frames; f++) { sum += values[k * frames + f]; data[f * n + k] = sum * step; }
+  }
+  return { fps, frames, n, data, duration: frames / fps };
+}
+
+// The pose at time `t` (seconds): linear interpolation between the two nearest frames, into `out`.
+export function sample(stream, t, out) {
+  const f = Math.max(0, Math.min(stream.frames - 1, t * stream.fps));
+  const i0 = Math.floor(f), i1 = Math.min(i0 + 1, stream.frames - 1), w = f - i0, n = stream.n;
+  const d = stream.data;
+  for (let k = 0; k < n; k++) out[k] = d[i0 * n + k] * (1 - w) + d[i1 * n + k] * w;
+  return out;
+}
+
+export const emptyStream = () => ({ fps: 30, frames: 0, n: 0, data: new Float32Array(0), duration: 0 });
+
+// A part's frames overwrite the stream from its first frame on (the server re-sends the few frames the
+// new speech changed, long before they are shown).
+export function placeFrames(stream, chunk, from) {
+  const s = stream, n = chunk.n, need = (from + chunk.frames) * n;
+  if (s.data.length < need) {
+    const grown = new Float32Array(Math.max(need, 2 * s.data.length));
+    grown.set(s.data.subarray(0, Math.min(s.frames * s.n, grown.length)));
+    s.data = grown;
+  }
+  s.data.set(chunk.data, from * n);
+  s.n = n; s.fps = chunk.fps; s.frames = from + chunk.frames;
+}
+
+// Newline-delimited JSON, each message handed over (and awaited) as soon as its line is complete.
+export async function readLines(response, handle) {
+  const reader = response.body.getReader(), decoder = new TextDecoder();
+  let text = "";
+  for (;;) {
+    const { value, done } = await reader.read();
+    if (value) text += decoder.decode(value, { stream: true });
+    for (let nl = text.indexOf("\n"); nl >= 0; nl = text.indexOf("\n")) {
+      const line = text.slice(0, nl);
+      text = text.slice(nl + 1);
+      if (line.trim()) await handle(JSON.parse(line));
+    }
+    if (done) return;
+  }
+}
+
+// A reusable Float32Array of length n.
+export class Scratch {
+  constructor() { this.v = null; }
+  get(n) { if (!this.v || this.v.length !== n) this.v = new Float32Array(n); return this.v; }
+}
