@@ -130,7 +130,7 @@ function wireSpeech() {
   for (const id of ["voice", "emotion", "strength", "coarticulation", "blink", "head", "jitter"]) {
     $(id).addEventListener("change", afterChange);
   }
-  $("rate").addEventListener("change", () => preparer.schedule());
+  $("rate").addEventListener("change", () => preparer.schedule(0)); // a slider let go: prepared at once
   // While an input method composes, the text is not final yet: wait for the composition's end.
   $("text").addEventListener("input", (e) => {
     const many = (e.inputType || "").startsWith("insertFrom") || (e.data || "").length > 1;
