@@ -58,8 +58,9 @@ def test_page_has_a_strict_content_security_policy_and_no_inline_code(client):
     for name in ("app.js", "style.css"):
         static = client.get(f"/static/{name}")
         assert static.status_code == 200 and static.headers["x-content-type-options"] == "nosniff"
-    script = (STATIC / "app.js").read_text(encoding="utf-8")
-    assert "https://" not in script and "http://" not in script and "eval(" not in script
+    for module in sorted(STATIC.glob("*.js")):  # the entry and every ES module it imports
+        script = module.read_text(encoding="utf-8")
+        assert "https://" not in script and "http://" not in script and "eval(" not in script, module.name
 
 
 def test_upload_fits_the_mask_and_serves_the_image_once(client, session, astronaut):
