@@ -29,9 +29,10 @@ included: it is turned into an error), or an accepted mask that breaks what the 
 vertex count, finite float vertices, face vertices inside the image, the mesh's triangles and none of them
 folded, the image size asked for, a finite base, a positive finite size and a finite angle.
 
-Only ``imagetalk.face.mask``, ``imagetalk.face.schema`` and ``imagetalk.files`` are instrumented (see
-``_harness.import_instrumented``); numpy and the json module are not. The file is written to ``/dev/shm``
-(memory) when there is one, and logging is off (clamped vertices log a warning).
+Only ``imagetalk.face.mask``, the modules of the loader (``face.mask_file``, ``face.geometry`` and
+``face.schema``) and ``imagetalk.files`` are instrumented (see ``_harness.import_instrumented``); numpy and
+the json module are not. The file is written to ``/dev/shm`` (memory) when there is one, and logging is off
+(clamped vertices log a warning).
 
 Run it from the repository root, one process, low priority, with the seeds in ``fuzz/corpus_mask``::
 
@@ -293,8 +294,8 @@ def main() -> None:
             return
         import atheris
 
-        _harness.import_instrumented(("imagetalk.face.mask", "imagetalk.face.schema", "imagetalk.files"),
-                                     ("imagetalk.face.mask",))
+        _harness.import_instrumented(("imagetalk.face.mask", "imagetalk.face.mask_file", "imagetalk.face.geometry",
+                                      "imagetalk.face.schema", "imagetalk.files"), ("imagetalk.face.mask",))
         _load()
         atheris.Setup(sys.argv, check)
         atheris.Fuzz()

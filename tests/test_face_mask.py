@@ -14,12 +14,16 @@ from imagetalk.face.mask import (
     expression_to_image,
     fit_to_box,
     fit_to_landmarks,
+    fit_to_points,
+    folded_triangles,
+    image_to_expression,
     load_expressions,
     load_fitted_mask,
     load_talk_mask,
     save_fitted_mask,
     signed_areas,
 )
+from imagetalk.types import FittedMask
 
 MASK = load_talk_mask()
 POOL = load_expressions()
@@ -173,3 +177,93 @@ def test_mask_with_nan_or_folds_is_refused(tmp_path, astronaut_fit):
         load_fitted_mask(path, MASK, (512, 512))
     with pytest.raises(MaskFileError, match="does not exist"):
         load_fitted_mask(tmp_path / "missing.json", MASK, (512, 512))
+
+
+def random_fits(seed: int = 14):
+    """Fitted masks of every kind: landmark-free box and point fits (rolled ones too), and made-up ones."""
+    rng = np.random.default_rng(seed)
+    yield fit_to_box(MASK, (100, 50, 200, 260), (400, 400))
+    for angle in (0.4, -1.2, 2.9):
+        # Eyes and mouth corners of a face rolled by ``angle`` about (250, 250).
+        points = np.array([[-40.0, -30.0], [40.0, -30.0], [-28.0, 45.0], [28.0, 45.0]])
+        turn = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+        yield fit_to_points(MASK, *(points @ turn.T + 250.0), (500, 500))
+    for _ in range(20):
+        width, height = (int(v) for v in rng.integers(64, 4000, 2))
+        yield FittedMask(vertices_px=rng.uniform(0, [width, height], (len(MASK.vertices), 2)),
+                         triangles=MASK.triangles, image_size_px=(width, height),
+                         base_norm=tuple(rng.uniform(0, 0.5, 2)), size_norm=tuple(rng.uniform(0.05, 1.0, 2)),
+                         angle_rad=float(rng.uniform(-np.pi, np.pi)), source="test")
+
+
+def test_image_to_expression_inverts_expression_to_image():
+    rng = np.random.default_rng(1998)
+    for fitted in random_fits():
+        offsets = rng.normal(0.0, 0.05, fitted.vertices_px.shape)
+        pixels = expression_to_image(fitted, offsets)
+        assert np.abs(image_to_expression(fitted, pixels) - offsets).max() < 1e-9, fitted.angle_rad
+        # And the other way round, from any vertex positions in pixels.
+        vertices = rng.uniform(-50.0, 600.0, fitted.vertices_px.shape)
+        back = expression_to_image(fitted, image_to_expression(fitted, vertices))
+        assert np.abs(back - vertices).max() < 1e-9, fitted.angle_rad
+        assert not image_to_expression(fitted, fitted.vertices_px).any()
+
+
+def test_image_to_expression_measures_along_the_faces_own_axes():
+    fitted = next(fit for fit in random_fits() if fit.angle_rad == pytest.approx(0.4))
+    width, height = fitted.image_size_px
+    size_px = np.array(fitted.size_norm) * [width, height]
+    along_x = np.array([np.cos(fitted.angle_rad), np.sin(fitted.angle_rad)])  # the mask's x axis in the image
+    along_y = np.array([-np.sin(fitted.angle_rad), np.cos(fitted.angle_rad)])
+    moved = fitted.vertices_px.copy()
+    moved[5] += 0.5 * size_px[0] * along_x
+    moved[7] += 0.25 * size_px[1] * along_y
+    offsets = image_to_expression(fitted, moved)
+    assert offsets[5] == pytest.approx([0.5, 0.0], abs=1e-12)
+    assert offsets[7] == pytest.approx([0.0, 0.25], abs=1e-12)
+    assert np.count_nonzero(np.abs(offsets) > 1e-12) == 2
+
+
+def test_folded_triangles_finds_the_triangles_turned_over():
+    fitted = fit_to_box(MASK, (100, 50, 200, 260), (400, 400))
+    assert not folded_triangles(fitted.vertices_px, MASK.triangles, (400, 400)).any()
+    vertex = MASK.groups["nose"][0]
+    moved = fitted.vertices_px.copy()
+    moved[vertex] += [0.0, 200.0]  # dragged far below its neighbours
+    folded = folded_triangles(moved, MASK.triangles, (400, 400))
+    assert folded.shape == (len(MASK.triangles),) and folded.dtype == bool
+    assert folded.any()
+    assert (MASK.triangles[folded] == vertex).any(axis=1).all()  # only triangles with the moved vertex
+    # Exactly the triangles whose signed area is negative beyond rounding.
+    assert np.array_equal(folded, signed_areas(moved, MASK.triangles) < -1e-6 * 400 * 400)
+
+
+def test_folded_triangles_allows_rounding_and_refuses_what_is_not_finite():
+    square = np.array([[0.0, 0.0], [0.0, 10.0], [10.0, 10.0], [10.0, 0.0], [5.0, 5.0]])
+    triangles = np.array([[0, 1, 2], [0, 2, 3], [0, 4, 2]])  # the last has no area: a closed mouth
+    square[4] += [1e-5, -1e-5]  # rounding turns it over by a hair
+    assert signed_areas(square, triangles)[2] < 0
+    assert folded_triangles(square, triangles, (20, 20)).tolist() == [False, False, False]
+    square[4] = (5.0, 1.0)  # well across the diagonal
+    assert folded_triangles(square, triangles, (20, 20)).tolist() == [False, False, True]
+    square[1] = (np.nan, 10.0)
+    assert folded_triangles(square, triangles, (20, 20)).tolist() == [True, False, True]
+    square[1], square[2] = (1e200, 0.0), (0.0, 1e200)  # the area overflows: no warning, counted as folded
+    with np.errstate(all="raise"):
+        assert folded_triangles(square, triangles, (20, 20))[0]
+
+
+def test_the_mask_loader_refuses_what_folded_triangles_finds(tmp_path, astronaut_fit):
+    path = tmp_path / "m.json"
+    vertex = MASK.groups["nose"][0]
+    for push in (0.0, 0.5, 60.0):
+        moved = astronaut_fit.vertices_px.copy()
+        moved[vertex] += [0.0, push]
+        save_fitted_mask(FittedMask(moved, MASK.triangles, (512, 512), astronaut_fit.base_norm,
+                                    astronaut_fit.size_norm, astronaut_fit.angle_rad), path)
+        if folded_triangles(moved, MASK.triangles, (512, 512)).any():
+            with pytest.raises(MaskFileError, match="folds"):
+                load_fitted_mask(path, MASK, (512, 512))
+        else:
+            assert np.array_equal(load_fitted_mask(path, MASK, (512, 512)).vertices_px, moved)
+    assert push == 60.0 and folded_triangles(moved, MASK.triangles, (512, 512)).any()

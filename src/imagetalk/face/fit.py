@@ -1,0 +1,233 @@
+"""Automatic fitting of the Talk Mask to one image, from the face's landmarks (paper §5.2).
+
+Every face vertex of the mask follows its mediapipe landmark; the guard ring
+round the head is placed from the generic mask through the face's box and
+roll. Landmark models err in ways that would fold the mesh (crossed lips and
+lids, a jaw vertex across its neighbour); the fit untangles them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from imagetalk.errors import FaceNotFoundError, ImageInputError, SettingsError
+from imagetalk.face.geometry import _fitted, _frame, _mask_to_image, _rotation, signed_areas
+from imagetalk.types import FaceLandmarks, FittedMask, TalkMask
+
+__all__ = ["locate_face", "fit_image", "fit_to_landmarks", "MIN_IMAGE_SIDE", "DETECT_MAX_SIDE"]
+
+#: Images with a side shorter than this hold too little face to fit a mask to.
+MIN_IMAGE_SIDE = 64
+#: Landmarks are found on a copy no longer than this; the models see 128-192 px anyway,
+#: and a full-size 8000 px letterbox would cost hundreds of megabytes.
+DETECT_MAX_SIDE = 1280
+
+# Upper and lower inner-lip landmarks that face each other, left to right;
+# a closed mouth may put them in the wrong order by a fraction of a pixel.
+_INNER_LIP_PAIRS = ((191, 95), (80, 88), (81, 178), (82, 87), (13, 14), (312, 317), (311, 402),
+                    (310, 318), (415, 324))
+#: A mouth whose inner lips are less than this fraction of its width apart counts as closed.
+_CLOSED_MOUTH_GAP = 0.12
+_EYELID_PAIRS = ((246, 7), (161, 144), (159, 145), (157, 153), (173, 155),
+                 (466, 249), (388, 373), (386, 374), (384, 380), (398, 382))
+
+
+def _check_image_size(image_size: tuple[int, int]) -> None:
+    width, height = image_size
+    if min(width, height) < MIN_IMAGE_SIDE:
+        raise ImageInputError(f"the image is only {width}x{height} pixels; a face needs at least "
+                              f"{MIN_IMAGE_SIDE}x{MIN_IMAGE_SIDE}: give a larger picture")
+
+
+def locate_face(image: np.ndarray, face_index: int = 0, name: str = "the image") -> FaceLandmarks:
+    """Face landmarks of one face, found on a copy at most :data:`DETECT_MAX_SIDE` pixels long.
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8 array
+        RGB (grey and RGBA are accepted, as by ``find_faces``).
+    face_index : int
+        Which face, largest first.
+    name : str
+        How to call the image in error messages.
+
+    Returns
+    -------
+    FaceLandmarks
+        In the pixels of ``image`` itself. Only faces whose presence score is at
+        least the landmark model's threshold (0.5) are trusted.
+
+    Raises
+    ------
+    ImageInputError
+        If the image is smaller than :data:`MIN_IMAGE_SIDE` pixels on a side.
+    FaceNotFoundError
+        If no trusted face is found.
+    SettingsError
+        If ``face_index`` asks for a face that is not there.
+    """
+    # Imported here so that loading the mask (and the tests of pure geometry) needs no model.
+    from imagetalk.face.landmarks import find_faces
+
+    height, width = image.shape[:2]
+    _check_image_size((width, height))
+    scale = min(1.0, DETECT_MAX_SIDE / max(width, height))
+    small = image
+    if scale < 1.0:
+        size = (max(1, round(width * scale)), max(1, round(height * scale)))
+        small = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+    faces = find_faces(small)
+    if not faces:
+        raise FaceNotFoundError(f"no face found in {name!r}; fit the mask by hand with --box X,Y,W,H, "
+                                "--points with the eyes and mouth corners, or --mask MASK.json")
+    if not 0 <= face_index < len(faces):
+        raise SettingsError(f"--face {face_index} asked for, but only {len(faces)} face(s) found in {name!r}; "
+                            f"use 0 to {len(faces) - 1}")
+    face = faces[face_index]
+    if scale == 1.0:
+        return face
+    # Map back with the per-axis scale actually applied (rounding changed it slightly).
+    factor = np.array([width / small.shape[1], height / small.shape[0]])
+    x, y, w, h = face.box_px
+    return FaceLandmarks(points_px=face.points_px * factor, score=face.score,
+                         box_px=(x * factor[0], y * factor[1], w * factor[0], h * factor[1]))
+
+
+def fit_image(mask: TalkMask, image: np.ndarray, face_index: int = 0, name: str = "the image") -> FittedMask:
+    """Automatic fitting: find the face's landmarks and fit the mask to them.
+
+    Parameters
+    ----------
+    mask : TalkMask
+    image : (H, W, 3) uint8 array
+    face_index : int
+        Which face, largest first.
+    name : str
+        How to call the image in error messages.
+
+    Returns
+    -------
+    FittedMask
+
+    Raises
+    ------
+    ImageInputError, FaceNotFoundError, SettingsError
+        As :func:`locate_face`.
+    """
+    landmarks = locate_face(image, face_index, name)
+    return fit_to_landmarks(mask, landmarks, (image.shape[1], image.shape[0]))
+
+
+def _untangle_pairs(points: np.ndarray, mask: TalkMask, angle: float) -> None:
+    """Put lower lips and lids below their upper partners, in place (in the face's axes)."""
+    index = {int(lm): i for i, lm in enumerate(mask.landmark_ids) if lm >= 0}
+    rot_back = _rotation(-angle)
+    for upper_lm, lower_lm in _INNER_LIP_PAIRS + _EYELID_PAIRS:
+        if upper_lm not in index or lower_lm not in index:
+            continue
+        upper, lower = index[upper_lm], index[lower_lm]
+        up, low = rot_back @ points[upper], rot_back @ points[lower]
+        if low[1] < up[1]:
+            middle_y = (low[1] + up[1]) / 2
+            up[1] = low[1] = middle_y
+            points[upper] = _rotation(angle) @ up
+            points[lower] = _rotation(angle) @ low
+
+
+def _close_slightly_open_lips(points: np.ndarray, mask: TalkMask, angle: float) -> None:
+    """Treat a mouth that is open by a sliver as closed, in place.
+
+    Landmark models often leave a small gap between the inner lips of a closed
+    mouth. Closing it in the mask gives that strip of lip to the lip triangles,
+    so the lips keep their colour when they part and the mouth interior is
+    drawn only where the mouth really opens.
+    """
+    index = {int(lm): i for i, lm in enumerate(mask.landmark_ids) if lm >= 0}
+    if not all(lm in index for pair in _INNER_LIP_PAIRS for lm in pair) or 61 not in index or 291 not in index:
+        return
+    rot_back = _rotation(-angle)
+    width = abs((rot_back @ (points[index[291]] - points[index[61]]))[0])
+    gaps = [(rot_back @ (points[index[low]] - points[index[up]]))[1] for up, low in _INNER_LIP_PAIRS]
+    if max(gaps) < _CLOSED_MOUTH_GAP * width:
+        for upper_lm, lower_lm in _INNER_LIP_PAIRS:
+            upper, lower = index[upper_lm], index[lower_lm]
+            points[upper] = points[lower] = (points[upper] + points[lower]) / 2
+
+
+def fit_to_landmarks(mask: TalkMask, landmarks: FaceLandmarks, image_size: tuple[int, int]) -> FittedMask:
+    """Fit the Talk Mask to a face from its landmarks (automatic fitting).
+
+    Every face vertex follows its landmark. The guard ring, which keeps the
+    background still, is placed from the generic mask through the face's box
+    and roll, and pushed outward wherever it would fold a triangle.
+
+    Parameters
+    ----------
+    mask : TalkMask
+        The generic mask.
+    landmarks : FaceLandmarks
+        468 face landmarks in image pixels.
+    image_size : (int, int)
+        ``(width, height)`` of the image.
+
+    Returns
+    -------
+    FittedMask
+    """
+    points = landmarks.points_px
+    face = mask.landmark_ids >= 0
+    vertices = np.empty_like(mask.vertices)
+    vertices[face] = points[mask.landmark_ids[face]]
+    right_eye = points[[33, 133]].mean(axis=0)
+    left_eye = points[[263, 362]].mean(axis=0)
+    angle = math.atan2(left_eye[1] - right_eye[1], left_eye[0] - right_eye[0])
+    _untangle_pairs(vertices, mask, angle)
+    _close_slightly_open_lips(vertices, mask, angle)
+    origin, size = _frame(vertices[face], angle)
+    placed = ~face
+    centre = vertices[face].mean(axis=0)
+    guard = _mask_to_image(mask.vertices[placed], origin, size, angle)
+    touches_guard = placed[mask.triangles].any(axis=1)
+    for _ in range(8):
+        vertices[placed] = guard
+        if (signed_areas(vertices, mask.triangles[touches_guard]) > 0).all():
+            break
+        # A face far from the generic shape can cross the ring: widen it.
+        guard = centre + (guard - centre) * 1.12
+    _unfold(vertices, mask)
+    return _fitted(vertices, mask, image_size, origin, size, angle, "landmarks")
+
+
+def _unfold(vertices: np.ndarray, mask: TalkMask, rounds: int = 40) -> None:
+    """Relax face vertices of folded skin triangles toward their neighbours, in place.
+
+    Landmarks on a drawing with a side glance or odd proportions can put a jaw
+    or brow vertex across its neighbour; a folded triangle would show its
+    texture twice. Each round moves the vertices of the folded triangles half
+    way to the mean of their mesh neighbours (a local Laplacian smoothing),
+    which untangles small folds and leaves good parts of the mesh alone.
+    Eye and mouth interiors, which are thin by design, are not checked.
+    """
+    triangles = mask.triangles
+    face = mask.roles == "face"
+    interior = np.zeros(len(mask.vertices), bool)
+    for name in ("inner_lip_upper", "inner_lip_lower", "right_eye_upper", "right_eye_lower", "left_eye_upper",
+                 "left_eye_lower"):
+        interior[list(mask.groups.get(name, ()))] = True
+    # Skin triangles: those not made only of inner-lip or eyelid vertices.
+    skin = ~interior[triangles].all(axis=1)
+    neighbours: list[set[int]] = [set() for _ in range(len(vertices))]
+    for a, b, c in triangles.tolist():
+        neighbours[a].update((b, c))
+        neighbours[b].update((a, c))
+        neighbours[c].update((a, b))
+    for _ in range(rounds):
+        folded = skin & (signed_areas(vertices, triangles) <= 0)
+        if not folded.any():
+            return
+        for i in np.unique(triangles[folded]):
+            if face[i]:
+                vertices[i] += 0.5 * (vertices[list(neighbours[i])].mean(axis=0) - vertices[i])
