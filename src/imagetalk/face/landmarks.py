@@ -20,6 +20,10 @@ mediapipe itself is not a dependency: its model files ship in
 Drawings are harder than photos for these models, so :func:`find_faces` tries
 a few rescue variants of the image (white margin, shrunk copy, grey with more
 contrast) when the image as it is gives no trusted face.
+
+The maths around the models lives beside this module: the detector's anchors,
+decoding and suppression in :mod:`imagetalk.face.detector`, the image's
+preparation and its rescue variants in :mod:`imagetalk.face.prepare`.
 """
 
 from __future__ import annotations
@@ -29,14 +33,15 @@ import os
 import sys
 import threading
 from collections.abc import Iterator
-from dataclasses import dataclass
 from importlib import resources
 
 import cv2
 import numpy as np
 from ai_edge_litert.interpreter import Interpreter
 
-from imagetalk.errors import ImageInputError
+from imagetalk.face.detector import FULL_RANGE, SHORT_RANGE, Detection, _anchors, _decode, _DetectorSpec
+from imagetalk.face.detector import KEYPOINTS as KEYPOINTS  # importable from here, as it always was
+from imagetalk.face.prepare import _map_back, _to_rgb, _variants
 from imagetalk.types import FaceLandmarks
 
 __all__ = ["find_faces", "FaceMeshModels", "Detection", "get_models"]
@@ -45,40 +50,9 @@ NUM_LANDMARKS = 468
 LANDMARK_INPUT = 192
 #: Faces whose landmark model says "face present" below this are not trusted.
 MIN_PRESENCE = 0.5
-#: Keypoint order of BlazeFace detections.
-KEYPOINTS = ("right_eye", "left_eye", "nose_tip", "mouth", "right_ear", "left_ear")
 
 
-# --------------------------------------------------------------------------- detector configuration
-
-
-@dataclass(frozen=True)
-class _DetectorSpec:
-    """The options mediapipe's face_detection_*.pbtxt give the detector calculators."""
-
-    file: str
-    input_size: int
-    strides: tuple[int, ...]
-    anchors_per_layer: int  # one aspect ratio 1.0 (+1 interpolated scale when 2)
-    min_score: float
-    nms_iou: float = 0.3
-
-
-SHORT_RANGE = _DetectorSpec(
-    file="face_detection_short_range.tflite",
-    input_size=128,
-    strides=(8, 16, 16, 16),
-    anchors_per_layer=2,
-    min_score=0.5,
-)
-FULL_RANGE = _DetectorSpec(
-    file="face_detection_full_range_sparse.tflite",
-    input_size=192,
-    strides=(4,),
-    anchors_per_layer=1,
-    min_score=0.6,
-)
-
+# --------------------------------------------------------------------------- models
 
 
 @contextlib.contextmanager
@@ -101,89 +75,6 @@ def _quiet_stderr() -> Iterator[None]:
     finally:
         os.dup2(saved, 2)
         os.close(saved)
-
-def _anchors(spec: _DetectorSpec) -> np.ndarray:
-    """Anchor centres (N, 2) in normalized input coordinates.
-
-    With ``fixed_anchor_size`` every anchor is 1x1, so only the centres matter.
-    Consecutive layers with the same stride share one grid, as in mediapipe's
-    SsdAnchorsCalculator: their anchors are emitted together, cell by cell.
-    """
-    centres = []
-    i = 0
-    strides = spec.strides
-    while i < len(strides):
-        j = i
-        while j < len(strides) and strides[j] == strides[i]:
-            j += 1
-        per_cell = spec.anchors_per_layer * (j - i)
-        grid = int(np.ceil(spec.input_size / strides[i]))
-        ys, xs = np.mgrid[0:grid, 0:grid]
-        cell = np.stack([(xs + 0.5) / grid, (ys + 0.5) / grid], axis=-1).reshape(-1, 2)
-        centres.append(np.repeat(cell, per_cell, axis=0))
-        i = j
-    return np.concatenate(centres).astype(np.float64)
-
-
-@dataclass(frozen=True)
-class Detection:
-    """One face found by the detector, in image pixels.
-
-    Attributes
-    ----------
-    box_px : (4,) float array
-        ``x, y, w, h`` of the face box.
-    keypoints_px : (6, 2) float array
-        x, y of the six keypoints, in :data:`KEYPOINTS` order.
-    score : float
-        Detector confidence in [0, 1].
-    """
-
-    box_px: np.ndarray
-    keypoints_px: np.ndarray
-    score: float
-
-
-def _iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """IoU of one ``x0, y0, x1, y1`` box against many."""
-    ix0 = np.maximum(box[0], boxes[:, 0])
-    iy0 = np.maximum(box[1], boxes[:, 1])
-    ix1 = np.minimum(box[2], boxes[:, 2])
-    iy1 = np.minimum(box[3], boxes[:, 3])
-    inter = np.clip(ix1 - ix0, 0, None) * np.clip(iy1 - iy0, 0, None)
-    area = (box[2] - box[0]) * (box[3] - box[1])
-    areas = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
-    union = area + areas - inter
-    return np.where(union > 0, inter / np.maximum(union, 1e-12), 0.0)
-
-
-def _weighted_nms(
-    boxes: np.ndarray, keypoints: np.ndarray, scores: np.ndarray, iou: float
-) -> list[tuple[np.ndarray, np.ndarray, float]]:
-    """mediapipe's WEIGHTED non-max suppression.
-
-    The best remaining detection absorbs every other one overlapping it by more
-    than ``iou``; the merged box and keypoints are the score-weighted mean of the
-    group (steadier than keeping only the best), the score is the best one's.
-    """
-    order = np.argsort(-scores)
-    boxes, keypoints, scores = boxes[order], keypoints[order], scores[order]
-    alive = np.ones(len(scores), dtype=bool)
-    out = []
-    for k in range(len(scores)):
-        if not alive[k]:
-            continue
-        group = alive & (_iou(boxes[k], boxes) > iou)
-        group[k] = True
-        w = scores[group][:, None]
-        box = (boxes[group] * w).sum(0) / w.sum()
-        kps = (keypoints[group].reshape(int(group.sum()), -1) * w).sum(0) / w.sum()
-        out.append((box, kps.reshape(-1, 2), float(scores[k])))
-        alive &= ~group
-    return out
-
-
-# --------------------------------------------------------------------------- models
 
 
 def _read_model(name: str) -> bytes:
@@ -260,29 +151,7 @@ class FaceMeshModels:
         outs = [interp.get_tensor(d["index"])[0] for d in interp.get_output_details()]
         raw = next(o for o in outs if o.shape[-1] == 16).astype(np.float64)
         logits = next(o for o in outs if o.shape[-1] == 1)[:, 0].astype(np.float64)
-
-        scores = 1.0 / (1.0 + np.exp(-np.clip(logits, -100.0, 100.0)))
-        keep = scores >= spec.min_score
-        if not keep.any():
-            return []
-        raw, anc, scores = raw[keep], anchors[keep], scores[keep]
-        # Fixed-size anchors: offsets are in input pixels, relative to the anchor centre.
-        cx = raw[:, 0] / size + anc[:, 0]
-        cy = raw[:, 1] / size + anc[:, 1]
-        bw = raw[:, 2] / size
-        bh = raw[:, 3] / size
-        boxes = np.stack([cx - bw / 2, cy - bh / 2, cx + bw / 2, cy + bh / 2], axis=1)
-        kps = raw[:, 4:16].reshape(-1, 6, 2) / size + anc[:, None, :]
-
-        dets = []
-        for box, kp, score in _weighted_nms(boxes, kps, scores, spec.nms_iou):
-            box_px = box * side - np.array([left, top, left, top], dtype=np.float64)
-            kp_px = kp * side - np.array([left, top], dtype=np.float64)
-            xywh = np.array([box_px[0], box_px[1], box_px[2] - box_px[0], box_px[3] - box_px[1]])
-            if xywh[2] <= 1 or xywh[3] <= 1:
-                continue
-            dets.append(Detection(box_px=xywh, keypoints_px=kp_px, score=score))
-        return dets
+        return _decode(raw, logits, anchors, spec, side, left, top)
 
     # ------------------------------------------------------------------ landmarks
 
@@ -435,88 +304,6 @@ def get_models() -> FaceMeshModels:
         if _models is None:
             _models = FaceMeshModels()
         return _models
-
-
-# --------------------------------------------------------------------------- image preparation
-
-
-def _to_rgb(image: np.ndarray) -> np.ndarray:
-    """Any common uint8 image layout as contiguous HxWx3 RGB; alpha is put on white."""
-    img = np.asarray(image)
-    if img.dtype != np.uint8:
-        raise ImageInputError(f"image has dtype {img.dtype}; give 8-bit pixels (uint8)")
-    if img.ndim == 2:
-        return np.ascontiguousarray(np.repeat(img[:, :, None], 3, axis=2))
-    if img.ndim != 3 or img.shape[2] not in (1, 2, 3, 4):
-        raise ImageInputError(f"image has shape {img.shape}; give HxW grey, HxWx3 RGB or HxWx4 RGBA")
-    if img.shape[0] < 8 or img.shape[1] < 8:
-        raise ImageInputError(f"image is only {img.shape[1]}x{img.shape[0]} pixels; give a larger image")
-    if img.shape[2] == 1:
-        return np.ascontiguousarray(np.repeat(img, 3, axis=2))
-    if img.shape[2] == 2:  # grey + alpha, as PNG clip art often is
-        img = np.concatenate([np.repeat(img[:, :, :1], 3, axis=2), img[:, :, 1:]], axis=2)
-    if img.shape[2] == 4:
-        # Transparent clip art is usually drawn for a light page; black (what
-        # dropping alpha gives) would hide dark outlines.
-        alpha = img[:, :, 3:4].astype(np.float32) / 255.0
-        rgb = img[:, :, :3].astype(np.float32) * alpha + 255.0 * (1.0 - alpha)
-        return np.clip(rgb + 0.5, 0, 255).astype(np.uint8)
-    return np.ascontiguousarray(img)
-
-
-def _pad_white(img: np.ndarray, frac: float) -> tuple[np.ndarray, float, np.ndarray]:
-    pad = int(round(frac * max(img.shape[:2])))
-    out = cv2.copyMakeBorder(img, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=(255, 255, 255))
-    return out, 1.0, np.array([pad, pad], dtype=np.float64)
-
-
-def _shrink(img: np.ndarray, max_side: int) -> tuple[np.ndarray, float, np.ndarray]:
-    h, w = img.shape[:2]
-    scale = max_side / max(h, w)
-    size = (max(1, round(w * scale)), max(1, round(h * scale)))
-    out = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
-    # Use the exact per-axis scale that was applied; round() changed it slightly.
-    return out, float(np.mean([size[0] / w, size[1] / h])), np.zeros(2)
-
-
-def _grey_contrast(img: np.ndarray) -> np.ndarray:
-    grey = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
-    grey = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8)).apply(grey)
-    return cv2.cvtColor(grey, cv2.COLOR_GRAY2RGB)
-
-
-def _variants(rgb: np.ndarray):
-    """The image and its rescue variants, each with how to map points back.
-
-    Yields ``(name, image, scale, offset, full_range)``; a point ``p`` in the
-    variant is ``(p - offset) / scale`` in the original.
-    """
-    ident = (1.0, np.zeros(2))
-    yield "original", rgb, *ident, False
-    # A white margin: the short-range detector wants some background around a
-    # face, and drawings are often cropped tight to the head.
-    padded, s, off = _pad_white(rgb, 0.25)
-    yield "padded", padded, s, off, False
-    # A shrunk copy: thin lines in big drawings alias away in the bilinear
-    # 192x192 crop; INTER_AREA keeps them as grey strokes.
-    if max(rgb.shape[:2]) > 320:
-        small, s2, _ = _shrink(rgb, 256)
-        padded, _, off2 = _pad_white(small, 0.25)
-        yield "shrunk", padded, s2, off2, False
-    # Grey with local contrast: pale sketches and odd colours.
-    padded, s, off = _pad_white(_grey_contrast(rgb), 0.25)
-    yield "grey", padded, s, off, False
-    # Small faces in a wide shot: the full-range detector.
-    yield "full_range", rgb, *ident, True
-
-
-def _map_back(face: FaceLandmarks, scale: float, offset: np.ndarray) -> FaceLandmarks:
-    if scale == 1.0 and not offset.any():
-        return face
-    pts = (face.points_px - offset) / scale
-    x, y, w, h = face.box_px
-    box = ((x - offset[0]) / scale, (y - offset[1]) / scale, w / scale, h / scale)
-    return FaceLandmarks(points_px=pts, score=face.score, box_px=tuple(float(v) for v in box))
 
 
 def find_faces(image_rgb: np.ndarray) -> tuple[FaceLandmarks, ...]:
