@@ -1,0 +1,435 @@
+"""The mouth interior, painted where the inner lips part: cavity, teeth, tongue, or the source's own.
+
+Where the inner lip contour is open, the region between the inner lips is
+painted: a dark cavity shaded toward its back, upper teeth that ride on the
+upper lip, lower teeth on the lower lip (both showing more as the mouth
+opens), and a tongue for open vowels. Colours come from the face's own lips
+and skin. If the source mouth is already open (teeth in a smile), its
+interior is split at its darkest row: the upper part is carried with the
+upper lip and the lower part with the lower lip, unstretched; the cavity
+shows in between.
+
+Coordinates follow :mod:`imagetalk.render.warp`: pixel centres at integers;
+output pixels relate to source pixels by ``(v + 0.5) * scale - 0.5``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+from numba import njit
+
+from imagetalk.render.contours import _lines, _overlap, _poly_mask, _run, _sample
+
+__all__ = ["MouthInterior"]
+
+#: A warm off-white (RGB) for teeth in a well-lit face; scaled by skin brightness.
+_TEETH_RGB = np.array([240.0, 233.0, 216.0])
+#: Tongue hue (RGB) mixed into the lip colour.
+_TONGUE_RGB = np.array([196.0, 96.0, 98.0])
+#: Tooth boundaries across the mouth (u in [-1, 1]), central incisors widest.
+_UPPER_GAPS = np.array([0.0, 0.25, 0.46, 0.63, 0.77, 0.88])
+_LOWER_GAPS = np.array([0.0, 0.14, 0.28, 0.42, 0.56, 0.7, 0.82])
+
+
+# The kernel's inputs come in three groups. They are NamedTuples, not dataclasses, because numba passes
+# NamedTuples (of arrays and numbers) into nopython code and reads their fields for free.
+
+
+class MouthColumns(NamedTuple):
+    """The open mouth in one frame, per output column ``c`` (frame pixels).
+
+    Attributes
+    ----------
+    top3, bot3 : (n, 3) float arrays
+        Upper and lower inner lip lines at three sub-columns.
+    u : (n,) float array
+        Position across the mouth, -1 at one corner to 1 at the other.
+    upper_teeth, lower_teeth, tongue : (n,) float arrays
+        Visible heights of the upper teeth, lower teeth and tongue.
+    upper_lit, lower_lit : (n,) float arrays
+        Teeth brightness (dark seams between teeth, shadow toward the corners).
+    teeth_shown : float
+        How much the teeth show, 0 to 1, growing as the mouth opens.
+    """
+
+    top3: np.ndarray
+    bot3: np.ndarray
+    u: np.ndarray
+    upper_teeth: np.ndarray
+    lower_teeth: np.ndarray
+    tongue: np.ndarray
+    upper_lit: np.ndarray
+    lower_lit: np.ndarray
+    teeth_shown: float
+
+
+class MouthColours(NamedTuple):
+    """Colours of the synthetic interior, each (3,) float in the image's channel order."""
+
+    cavity: np.ndarray
+    teeth: np.ndarray
+    tongue: np.ndarray
+
+
+class CarriedInterior(NamedTuple):
+    """The source's own open mouth, drawn over the synthetic interior, per output column.
+
+    Attributes
+    ----------
+    on : bool
+        Whether there is one; when False the other fields are not read.
+    src : (H, W, 3) uint8 array
+        The source image.
+    column : (n,) float array
+        The source column each output column samples.
+    upper, lower : (n,) float arrays
+        The source's inner lip lines at those columns (source pixels).
+    rows_per_px : float
+        Source rows per output row (``1 / scale_y``).
+    split : float
+        Where the source interior is cut, as a fraction of its height: above
+        it rides on the upper lip, below on the lower lip.
+    height : (n,) float array
+        The source interior's height, in output pixels.
+    """
+
+    on: bool
+    src: np.ndarray
+    column: np.ndarray
+    upper: np.ndarray
+    lower: np.ndarray
+    rows_per_px: float
+    split: float
+    height: np.ndarray
+
+
+# --------------------------------------------------------------------------- numba kernels
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _blend(r, g, bl, colour, lit, al):
+    """``(r, g, bl)`` moved toward ``colour * lit`` by the fraction ``al``."""
+    return r + (colour[0] * lit - r) * al, g + (colour[1] * lit - g) * al, bl + (colour[2] * lit - bl) * al
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _interior(cols, colours, c, a, b, t, height, uu):
+    """The synthetic interior at one pixel of column ``c``: cavity, then tongue, lower and upper teeth.
+
+    ``a`` is the pixel's distance below the upper lip, ``b`` above the lower
+    lip, ``t`` its place between them (0 to 1), ``height`` the opening and
+    ``uu`` the square of the column's place across the mouth.
+    """
+    cavity = colours.cavity
+    # Cavity: the back of the mouth gets the least light, and the
+    # upper lip shadows what is right under it.
+    depth = (1.0 - (2.0 * t - 1.0) ** 2) * (1.0 - 0.6 * uu)
+    shade = (1.0 - 0.45 * depth) * (1.0 - 0.3 * np.exp(-max(a, 0.0) / max(0.15 * height, 0.7)))
+    r = cavity[0] * shade
+    g = cavity[1] * shade
+    bl = cavity[2] * shade
+    ht = cols.tongue[c]
+    if ht > 0.0:
+        al = min(max(ht - b + 0.5, 0.0), 1.0)
+        if al > 0.0:
+            # The tongue's top catches light; its root is in shadow.
+            lit = 0.55 + 0.45 * min(max(b / ht, 0.0), 1.0) * (1.0 - 0.5 * uu)
+            r, g, bl = _blend(r, g, bl, colours.tongue, lit, al)
+    hl = cols.lower_teeth[c]
+    if hl > 0.0:
+        al = min(max(hl - b + 0.5, 0.0), 1.0) * cols.teeth_shown
+        if al > 0.0:
+            lit = cols.lower_lit[c] * (0.7 + 0.3 * min(max(b / hl, 0.0), 1.0))
+            r, g, bl = _blend(r, g, bl, colours.teeth, lit, al)
+    hu = cols.upper_teeth[c]
+    if hu > 0.0:
+        al = min(max(hu - a + 0.5, 0.0), 1.0) * cols.teeth_shown
+        if al > 0.0:
+            lit = cols.upper_lit[c] * (0.78 + 0.22 * min(max(a / (0.35 * hu), 0.0), 1.0))
+            r, g, bl = _blend(r, g, bl, colours.teeth, lit, al)
+    return r, g, bl
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _carried(carried, c, a, b, t, r, g, bl):
+    """``(r, g, bl)`` with the source's own interior over it at one pixel of column ``c`` (see :func:`_interior`)."""
+    split = carried.split
+    if t <= split:
+        al = min(max(split * carried.height[c] - a + 0.5, 0.0), 1.0)
+        if al > 0.0:
+            pr, pg, pb = _sample(carried.src, carried.column[c], carried.upper[c] + max(a, 0.0) * carried.rows_per_px)
+            r += (pr - r) * al
+            g += (pg - g) * al
+            bl += (pb - bl) * al
+    else:
+        al = min(max((1.0 - split) * carried.height[c] - b + 0.5, 0.0), 1.0)
+        if al > 0.0:
+            pr, pg, pb = _sample(carried.src, carried.column[c], carried.lower[c] - max(b, 0.0) * carried.rows_per_px)
+            r += (pr - r) * al
+            g += (pg - g) * al
+            bl += (pb - bl) * al
+    return r, g, bl
+
+
+@njit(cache=True, nogil=True)
+def _paint_mouth(out, x0, y0, y1, cols, colours, carried):
+    """Paint the open mouth into ``out`` over columns ``x0 .. x0 + len(cols.u)`` and rows ``y0 .. y1``, in place.
+
+    Parameters
+    ----------
+    out : (h, w, 3) uint8 array
+        The frame, written.
+    x0, y0, y1 : int
+        First column, and the rows (half-open) that may be painted.
+    cols : MouthColumns
+    colours : MouthColours
+    carried : CarriedInterior
+    """
+    h = out.shape[0]
+    top3 = cols.top3
+    bot3 = cols.bot3
+    for c in range(cols.u.shape[0]):
+        t0 = top3[c, 0]
+        t1 = top3[c, 1]
+        t2 = top3[c, 2]
+        b0 = bot3[c, 0]
+        b1 = bot3[c, 1]
+        b2 = bot3[c, 2]
+        if b0 <= t0 and b1 <= t1 and b2 <= t2:
+            continue
+        ylo = max(int(np.floor(min(t0, min(t1, t2)) - 0.5)), y0, 0)
+        yhi = min(int(np.ceil(max(b0, max(b1, b2)) + 0.5)), y1 - 1, h - 1)
+        x = x0 + c
+        top = t1
+        height = b1 - t1
+        uu = cols.u[c] * cols.u[c]
+        for y in range(ylo, yhi + 1):
+            cov = (_overlap(y, t0, b0) + _overlap(y, t1, b1) + _overlap(y, t2, b2)) * (1.0 / 3.0)
+            if cov <= 0.0:
+                continue
+            a = y - top  # below the upper lip
+            b = b1 - y  # above the lower lip
+            t = min(max(a / height, 0.0), 1.0) if height > 1e-3 else 0.5
+            r, g, bl = _interior(cols, colours, c, a, b, t, height, uu)
+            if carried.on:
+                r, g, bl = _carried(carried, c, a, b, t, r, g, bl)
+            px = out[y, x]
+            px[0] = np.uint8(min(max(px[0] + (r - px[0]) * cov + 0.5, 0.0), 255.0))
+            px[1] = np.uint8(min(max(px[1] + (g - px[1]) * cov + 0.5, 0.0), 255.0))
+            px[2] = np.uint8(min(max(px[2] + (bl - px[2]) * cov + 0.5, 0.0), 255.0))
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _gaps(u: np.ndarray, bounds: np.ndarray, width: float) -> np.ndarray:
+    """Brightness across the teeth: dark seams between teeth, shadow toward the corners."""
+    d = np.abs(np.abs(u)[:, None] - bounds[None, :]).min(axis=1)
+    seam = 1.0 - 0.3 * np.exp(-((d / max(width, 1e-3)) ** 2))
+    return seam * (1.0 - 0.45 * u**2)
+
+
+def _mean_gap(vertices: np.ndarray, upper: np.ndarray, lower: np.ndarray) -> float:
+    """Mean distance between the middle three upper/lower inner lip vertex pairs, in px."""
+    mid = len(upper) // 2
+    sel = slice(max(mid - 1, 1), min(mid + 2, len(upper) - 1))
+    return float(np.mean(vertices[lower[sel], 1] - vertices[upper[sel], 1]))
+
+
+# --------------------------------------------------------------------------- the mouth of one face
+
+
+class MouthInterior:
+    """The mouth of one face: its colours and its own interior found once, the open mouth painted per frame.
+
+    Parameters
+    ----------
+    src : (H, W, 3) uint8 array
+        The neutral face, C-contiguous.
+    neutral : (V, 2) float array
+        Neutral vertex positions in source pixels.
+    inner_upper, inner_lower, outer_upper, outer_lower : sequence of int
+        Inner and outer lip contour vertices, corner to corner (corners shared).
+    scale : (2,) float array
+        Output pixels per source pixel, per axis.
+    neutral_out : (V, 2) float array
+        The neutral vertex positions in output pixels.
+
+    Attributes
+    ----------
+    carry : bool
+        Whether the source mouth is open, so its own interior rides on the lips.
+    """
+
+    def __init__(self, src: np.ndarray, neutral: np.ndarray, inner_upper: Sequence[int], inner_lower: Sequence[int],
+                 outer_upper: Sequence[int], outer_lower: Sequence[int], scale: np.ndarray,
+                 neutral_out: np.ndarray) -> None:
+        self._src = src
+        self._neutral = neutral
+        self._scale = scale
+        self._neutral_out = neutral_out
+        self._iu = np.asarray(inner_upper, np.int64)
+        self._il = np.asarray(inner_lower, np.int64)
+        self._ou = np.asarray(outer_upper, np.int64)
+        self._ol = np.asarray(outer_lower, np.int64)
+        self._mouth_ids = np.unique(np.concatenate([self._iu, self._il]))
+        v = neutral
+        outer = np.concatenate([v[self._ou], v[self._ol][-2:0:-1]])
+        inner = np.concatenate([v[self._iu], v[self._il][-2:0:-1]])
+        self._mouth_height = max(float(np.ptp(outer[:, 1])), 1.0)
+        self._neutral_gap = max(_mean_gap(v, self._iu, self._il), 0.0)
+        self._colours = self._find_colours(outer, inner)
+        self.carry, self._split = self._find_split(inner)
+        zero = np.zeros(1)
+        self._nothing_carried = CarriedInterior(False, src, zero, zero, zero, 1.0, 0.5, zero)
+
+    # ----------------------------------------------------------------- set-up (once per face)
+
+    def _find_colours(self, outer: np.ndarray, inner: np.ndarray) -> MouthColours:
+        """Colours from the face: lips (outer minus inner polygon) and the skin around them."""
+        src = self._src
+        margin = int(max(2, 0.3 * np.ptp(outer[:, 0])))
+        x0 = max(int(outer[:, 0].min()) - margin, 0)
+        y0 = max(int(outer[:, 1].min()) - margin, 0)
+        x1 = min(int(outer[:, 0].max()) + margin + 1, src.shape[1])
+        y1 = min(int(outer[:, 1].max()) + margin + 1, src.shape[0])
+        lip = np.array([150.0, 80.0, 80.0])
+        skin_lum = 160.0
+        if x1 > x0 + 2 and y1 > y0 + 2:
+            region = src[y0:y1, x0:x1].astype(np.float64)
+            m_out = _poly_mask(region.shape[:2], outer - (x0, y0))
+            m_in = _poly_mask(region.shape[:2], inner - (x0, y0))
+            lips = m_out & ~m_in
+            if lips.sum() > 4:
+                lip = np.median(region[lips], axis=0)
+            ring = ~cv2.dilate(m_out.view(np.uint8), np.ones((5, 5), np.uint8)).view(bool)
+            if ring.any():
+                skin_lum = float(np.median(region[ring].mean(axis=1)))
+        grey = float(lip.mean())
+        return MouthColours(
+            cavity=np.clip((0.75 * lip + 0.25 * grey) * 0.3, 8.0, 90.0),
+            teeth=_TEETH_RGB * float(np.clip(0.5 + skin_lum / 255.0 * 0.6, 0.5, 1.0)),
+            tongue=np.clip((0.55 * lip + 0.45 * _TONGUE_RGB) * 0.72, 0.0, 255.0),
+        )
+
+    def _find_split(self, inner: np.ndarray) -> tuple[bool, float]:
+        """Whether the source mouth is open, and where to split its interior.
+
+        The upper part rides on the upper lip, the lower part on the lower
+        lip. The darkest row between the teeth, when there is one, hides the
+        seam; otherwise the interior is split in the middle.
+        """
+        src, v = self._src, self._neutral
+        src_area = 0.5 * abs(float(np.dot(inner[:, 0], np.roll(inner[:, 1], -1))
+                                   - np.dot(inner[:, 1], np.roll(inner[:, 0], -1))))
+        if not (self._neutral_gap > 1.0 and src_area > 4.0):
+            return False, 0.5
+        ux, uy = _run(v[self._iu])
+        lx, ly = _run(v[self._il])
+        left, right = max(ux[0], lx[0]), min(ux[-1], lx[-1])
+        mid, half = 0.5 * (left + right), 0.5 * (right - left)
+        cols = np.arange(np.ceil(mid - 0.6 * half), np.floor(mid + 0.6 * half) + 1)
+        if not cols.size:
+            return True, 0.5
+        ts = np.linspace(0.1, 0.9, 17)
+        top = np.interp(cols, ux, uy)
+        bot = np.interp(cols, lx, ly)
+        ys = top[None, :] + ts[:, None] * (bot - top)[None, :]
+        xs = np.broadcast_to(cols[None, :], ys.shape)
+        lum = cv2.remap(src, xs.astype(np.float32), ys.astype(np.float32), cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_REPLICATE).astype(np.float64).mean(axis=2).mean(axis=1)
+        # A dark row in the middle third, brighter (teeth) on both sides.
+        mid_rows = (ts >= 0.3) & (ts <= 0.7)
+        k = int(np.flatnonzero(mid_rows)[np.argmin(lum[mid_rows])])
+        if lum[k] < 0.85 * min(lum[:k].max(), lum[k + 1:].max()):
+            return True, float(ts[k])
+        return True, 0.5
+
+    # ----------------------------------------------------------------- per frame
+
+    def paint(self, frame: np.ndarray, v: np.ndarray, vo: np.ndarray, box: tuple[int, int, int, int]) -> float:
+        """Paint the open mouth into ``frame``, in place, inside ``box``.
+
+        Parameters
+        ----------
+        frame : (h, w, 3) uint8 array
+            The warped frame.
+        v, vo : (V, 2) float arrays
+            Posed vertex positions in source and in output pixels.
+        box : (x0, y0, x1, y1)
+            The half-open box the warp changed (output pixels).
+
+        Returns
+        -------
+        float
+            The mouth's opening relative to the neutral, as a fraction of the
+            neutral outer lip height; 0 when the lips did not move.
+        """
+        ids = self._mouth_ids
+        if not (np.abs(vo[ids] - self._neutral_out[ids]) > 1e-6).any():
+            return 0.0
+        up, lo = vo[self._iu], vo[self._il]
+        gap = _mean_gap(v, self._iu, self._il)
+        opening = max(gap - self._neutral_gap, 0.0) / self._mouth_height
+        if not self.carry and gap * self._scale[1] < 0.3:
+            return opening
+        xmin = min(up[:, 0].min(), lo[:, 0].min())
+        xmax = max(up[:, 0].max(), lo[:, 0].max())
+        x0 = max(int(np.floor(xmin)) - 1, box[0])
+        x1 = min(int(np.ceil(xmax)) + 2, box[2])
+        y0 = max(int(np.floor(min(up[:, 1].min(), lo[:, 1].min()))) - 1, box[1])
+        y1 = min(int(np.ceil(max(up[:, 1].max(), lo[:, 1].max()))) + 2, box[3])
+        if x1 <= x0 or y1 <= y0:
+            return opening
+        xs = np.arange(x0, x1, dtype=np.float64)
+        cols = self._columns(xs, up, lo, opening)
+        carried = self._nothing_carried
+        if self.carry:
+            # The source's own interior, split: its upper part rides on the upper
+            # lip, its lower part on the lower lip, over the synthetic interior.
+            carried = self._carried(xs, up, lo)
+            # Synthetic teeth start below what the carried source already shows.
+            hs = carried.height
+            cols = cols._replace(upper_teeth=np.where(cols.upper_teeth > 0.5 * hs, cols.upper_teeth + 0.5 * hs, 0.0),
+                                 lower_teeth=np.where(cols.lower_teeth > 0.5 * hs, cols.lower_teeth + 0.5 * hs, 0.0))
+        _paint_mouth(frame, x0, y0, y1, cols, self._colours, carried)
+        return opening
+
+    def _columns(self, xs: np.ndarray, up: np.ndarray, lo: np.ndarray, opening: float) -> MouthColumns:
+        """The synthetic interior at output columns ``xs`` for inner lips ``up``, ``lo`` (output pixels)."""
+        top3, bot3 = _lines(xs, up, lo)
+        ux, _ = _run(up)
+        left, right = ux[0], ux[-1]
+        half = max(0.5 * (right - left), 1e-3)
+        u = np.clip((xs - 0.5 * (left + right)) / half, -1.0, 1.0)
+        arch = np.sqrt(1.0 - u**2)
+        height = np.maximum(bot3[:, 1] - top3[:, 1], 0.0)
+        width = 2.0 * half
+        # Teeth grow into view as the jaw drops (upper teeth show first), the
+        # tongue rises into view for open vowels.
+        hu = width * 0.11 * min(1.0, 0.35 + 1.6 * opening) * arch
+        hu = np.minimum(hu, 0.62 * height)
+        hl = width * 0.075 * min(1.0, 1.6 * opening) * arch
+        hl = np.minimum(hl, 0.3 * height)
+        tongue = float(np.clip((opening - 0.2) / 0.35, 0.0, 1.0))
+        ht = 0.38 * height * tongue * np.sqrt(arch)
+        return MouthColumns(top3=top3, bot3=bot3, u=u, upper_teeth=hu, lower_teeth=hl, tongue=ht,
+                            upper_lit=_gaps(u, _UPPER_GAPS, 0.02), lower_lit=_gaps(u, _LOWER_GAPS, 0.02),
+                            teeth_shown=float(np.clip(opening * 5.0, 0.0, 1.0)))
+
+    def _carried(self, xs: np.ndarray, up: np.ndarray, lo: np.ndarray) -> CarriedInterior:
+        """Where each output column samples the source's own interior, for inner lips ``up``, ``lo``."""
+        sv = self._neutral
+        sux, suy = _run(sv[self._iu])
+        slx, sly = _run(sv[self._il])
+        fux, _ = _run(up)
+        flx, _ = _run(lo)
+        sx = 0.5 * (np.interp(xs, fux, sux) + np.interp(xs, flx, slx))
+        su = np.interp(sx, sux, suy)
+        sl = np.interp(sx, slx, sly)
+        hs = np.maximum(sl - su, 0.0) * self._scale[1]
+        return CarriedInterior(True, self._src, sx, su, sl, 1.0 / self._scale[1], self._split, hs)
