@@ -3,15 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
-import doctest
 
 import numpy as np
 import pytest
 
 from imagetalk import pipeline
-from imagetalk.face import inverse
 from imagetalk.face.edit import drag_fitted, fitted_box, move_box
-from imagetalk.face.mask import expression_to_image, load_talk_mask
+from imagetalk.face.mask import expression_to_image, image_to_expression, load_talk_mask
 
 MASK = load_talk_mask()
 
@@ -28,13 +26,9 @@ def test_expression_from_vertices_inverts_expression_to_image(face, angle):
     offsets = rng.normal(0.0, 0.05, (len(MASK.vertices), 2))
     pixels = expression_to_image(rolled.mask, offsets)
     assert np.abs(pipeline.expression_from_vertices(rolled, pixels) - offsets).max() < 1e-9
-    back = expression_to_image(rolled.mask, inverse.image_to_expression(rolled.mask, pixels))
+    back = expression_to_image(rolled.mask, image_to_expression(rolled.mask, pixels))
     assert np.abs(back - pixels).max() < 1e-9
     assert not pipeline.expression_from_vertices(rolled, rolled.mask.vertices_px).any(), "neutral is zero, exactly"
-
-
-def test_the_inverse_module_doctest_runs():
-    assert doctest.testmod(inverse).failed == 0
 
 
 def test_box_drag_and_folds_are_those_of_the_editing_stage(face):

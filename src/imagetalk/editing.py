@@ -12,15 +12,10 @@ import numpy as np
 from imagetalk.face.edit import drag_fitted as _drag_fitted
 from imagetalk.face.edit import fitted_box as _fitted_box
 from imagetalk.face.edit import move_box as _move_box
-from imagetalk.face.mask import load_talk_mask
+from imagetalk.face.mask import folded_triangles, load_talk_mask
+from imagetalk.face.mask import image_to_expression as _image_to_expression
 from imagetalk.face.mask import parse_points as _parse_points
-from imagetalk.face.mask import signed_areas as _signed_areas
 from imagetalk.types import Face
-
-try:  # face.mask gains the exact inverse of expression_to_image on another branch; until then, face.inverse
-    from imagetalk.face.mask import image_to_expression as _image_to_expression
-except ImportError:
-    from imagetalk.face.inverse import image_to_expression as _image_to_expression
 
 __all__ = ["Box", "box_of", "move_mask_box", "drag_mask", "mask_folds", "expression_from_vertices", "parse_points"]
 
@@ -81,10 +76,7 @@ def mask_folds(face: Face) -> np.ndarray:
         True for a triangle that is clockwise on screen by more than rounding (a millionth of the image's
         area), or whose area is not finite.
     """
-    width, height = face.mask.image_size_px
-    with np.errstate(all="ignore"):  # absurd coordinates overflow; they count as folds
-        areas = _signed_areas(face.mask.vertices_px, face.mask.triangles)
-    return ~np.isfinite(areas) | (areas < -1e-6 * width * height)
+    return folded_triangles(face.mask.vertices_px, face.mask.triangles, face.mask.image_size_px)
 
 
 def expression_from_vertices(face: Face, vertices_px: np.ndarray) -> np.ndarray:
