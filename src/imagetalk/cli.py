@@ -22,7 +22,7 @@ from imagetalk import __version__
 from imagetalk.errors import ImageTalkError, SettingsError, TextInputError
 from imagetalk.files import check_output_path
 from imagetalk.options import Option, options
-from imagetalk.settings import LifeSettings, Settings, TimingRules, parse_emotions
+from imagetalk.settings import LIVE_FPS, LIVE_SIZE_PX, LifeSettings, Settings, TimingRules, parse_emotions
 
 _EPILOG = """\
 examples:
@@ -161,8 +161,7 @@ def _add_play(commands) -> None:
     play.add_argument("inputs", nargs="+", metavar="IMAGE [IMAGE...] [TEXT]", help="face pictures, then text to "
                       "say at once")
     play.add_argument("--seed", type=int, default=0, help="makes blinking and motion reproducible")
-    # The window's own defaults: a smooth 60 fps at a size that leaves room on the screen.
-    _settings_arguments(play, fps=60, size=512)
+    _settings_arguments(play, fps=LIVE_FPS, size=LIVE_SIZE_PX)  # the window's own frame rate and size
     play.add_argument("--no-stdin", action="store_true", help="do not read text from the terminal")
 
 

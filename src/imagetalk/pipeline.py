@@ -36,7 +36,7 @@ from imagetalk.animate.timing import TimingRules, build_timeline, shaping_lead_s
 from imagetalk.animate.visemes import viseme
 from imagetalk.errors import FaceNotFoundError, ImageInputError, TimelineFileError, VoiceError
 from imagetalk.files import SampleSpool, atomic_path, read_json
-from imagetalk.settings import Settings
+from imagetalk.settings import LIVE_FPS, LIVE_SIZE_PX, PLAYBACK_LEAD_S, TAIL_S, VIDEO_LEAD_S, Settings
 from imagetalk.speech import (
     DEFAULT_VOICE,
     check_pool,
@@ -55,6 +55,7 @@ if TYPE_CHECKING:
     from imagetalk.view import FaceView
 
 __all__ = [
+    "VIDEO_LEAD_S", "PLAYBACK_LEAD_S", "TAIL_S", "LIVE_FPS", "LIVE_SIZE_PX",
     "Settings", "TimingRules", "LifeSettings", "Face", "Video", "EMOTIONS",
     "read_face", "fit_face", "expression_pool",
     "voices", "list_voices", "ensure_neural_weights", "record_pool", "check_pool",
@@ -251,7 +252,7 @@ def speak_stream(text: str, voice: str = DEFAULT_VOICE, rate: float = 1.0) -> It
     return speak_clauses(_voice(voice), to_items(text), rate)
 
 
-def pad_speech(speech: Speech, lead_s: float = 0.25, tail_s: float = 0.35) -> Speech:
+def pad_speech(speech: Speech, lead_s: float = VIDEO_LEAD_S, tail_s: float = TAIL_S) -> Speech:
     """Silence before and after the speech.
 
     The mouth must take its shape before the first sound (paper §4.1, rule 1)
@@ -266,7 +267,7 @@ def pad_speech(speech: Speech, lead_s: float = 0.25, tail_s: float = 0.35) -> Sp
                   speech.voice)
 
 
-def lead_for(speech: Speech, settings: Settings = Settings(), most_s: float = 0.1) -> float:
+def lead_for(speech: Speech, settings: Settings = Settings(), most_s: float = PLAYBACK_LEAD_S) -> float:
     """The shortest lead silence that lets the mouth shape the first syllable before its sound.
 
     For playback that should start at once (the web page, the live window):
@@ -277,8 +278,8 @@ def lead_for(speech: Speech, settings: Settings = Settings(), most_s: float = 0.
     return min(most_s, shaping_lead_s(speech.items, speech.spans_s, settings.timing))
 
 
-def speak_padded(text: str, voice: str = DEFAULT_VOICE, rate: float = 1.0, lead_s: float = 0.25,
-                 tail_s: float = 0.35) -> Speech:
+def speak_padded(text: str, voice: str = DEFAULT_VOICE, rate: float = 1.0, lead_s: float = VIDEO_LEAD_S,
+                 tail_s: float = TAIL_S) -> Speech:
     """``pad_speech(speak(text, voice, rate), lead_s, tail_s)``, without holding the sound track in memory.
 
     The text is spoken clause by clause (:func:`~imagetalk.speech.speak_into`)

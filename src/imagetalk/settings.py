@@ -17,7 +17,19 @@ from imagetalk.errors import SettingsError
 from imagetalk.options import check_options, option
 from imagetalk.speech import DEFAULT_VOICE, check_voice_name
 
-__all__ = ["Settings", "LifeSettings", "TimingRules", "EMOTIONS", "parse_emotions"]
+__all__ = ["Settings", "LifeSettings", "TimingRules", "EMOTIONS", "parse_emotions", "VIDEO_LEAD_S", "PLAYBACK_LEAD_S",
+           "TAIL_S", "LIVE_FPS", "LIVE_SIZE_PX"]
+
+#: Silence before a video's speech: the mouth takes its first shape before the first sound (paper §4.1, rule 1).
+VIDEO_LEAD_S = 0.25
+#: The longest silence before speech that plays at once (the web page, the live window): as much as the first
+#: syllable needs (``pipeline.lead_for``), no more.
+PLAYBACK_LEAD_S = 0.1
+#: Silence after the speech, in which the mouth closes again.
+TAIL_S = 0.35
+#: The live window's own frame rate and face size (a smooth 60 fps, at a size that leaves room on the screen).
+LIVE_FPS = 60
+LIVE_SIZE_PX = 512
 
 
 @dataclass(frozen=True)

@@ -139,7 +139,8 @@ class LivePlayer:
     """
 
     def __init__(self, image_paths: Sequence[str], settings: pipeline.Settings = pipeline.Settings(),
-                 voice: str | None = None, *, seed: int = 0, fps: int = 60, size: int = 512, headless: bool = False,
+                 voice: str | None = None, *, seed: int = 0, fps: int = pipeline.LIVE_FPS,
+                 size: int = pipeline.LIVE_SIZE_PX, headless: bool = False,
                  clock: Clock | Callable[[], float] | None = None, threaded: bool = True, audio: bool = True,
                  stdin: bool = False, measure: bool | None = None,
                  stream: Callable[[str, str, float], Iterable[Speech]] | None = None, warm: bool = True) -> None:
@@ -407,7 +408,8 @@ def split_inputs(inputs: Sequence[str]) -> tuple[list[str], str | None]:
 
 
 def play(image_paths: Sequence[str], text: str | None = None, settings: pipeline.Settings = pipeline.Settings(),
-         voice: str | None = None, *, seed: int = 0, fps: int = 60, size: int = 512, stdin: bool = True,
+         voice: str | None = None, *, seed: int = 0, fps: int = pipeline.LIVE_FPS, size: int = pipeline.LIVE_SIZE_PX,
+         stdin: bool = True,
          headless: bool = False, max_seconds: float | None = None) -> int:
     """Open the live window (``imagetalk play``); return the exit code.
 

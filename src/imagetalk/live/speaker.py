@@ -23,7 +23,7 @@ __all__ = ["Speaker", "whole", "LEAD_S"]
 
 #: The longest silence before an utterance's sound: as much as the mouth needs to take the first syllable's
 #: shape before its sound (paper §4.1 rule 1; ``pipeline.lead_for``), no more.
-LEAD_S = 0.1
+LEAD_S = pipeline.PLAYBACK_LEAD_S
 _WARM_TEXT = "啊"
 
 Stream = Callable[[str, str, float], Iterable[Speech]]

@@ -57,9 +57,9 @@ class WebSettings:
         The largest image side in pixels, read from the header before decoding.
     """
 
-    fps: int = 30
-    lead_s: float = 0.1
-    tail_s: float = 0.35
+    fps: int = pipeline.Settings().fps
+    lead_s: float = pipeline.PLAYBACK_LEAD_S
+    tail_s: float = pipeline.TAIL_S
     idle_loop_s: float = 10.0
     prepared_s: float = 120.0
     prepare_wait_s: float = 5.0
