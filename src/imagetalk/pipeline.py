@@ -1,194 +1,152 @@
 """The whole chain, composed: image + Chinese text -> a talking face.
 
-    text -> syllables -> speech -> mouth timeline
-    image -> landmarks -> fitted Talk Mask
-    (timeline, mask, expressions) -> frame_at(t) -> MP4
+    text -> syllables -> speech -> timeline             (speak, animate)
+    image -> landmarks -> fitted Talk Mask               (read_face, fit_face)
+    FaceView(face) . pose(timeline, t) -> render -> MP4  (imagetalk.view, Video.save)
 
-Each arrow is one stage in its own package; the stages meet only here, and
-only through the types in :mod:`imagetalk.types`. The CLI, and any other
-front end, call this module and nothing below it.
+Each arrow is one stage in its own package; the stages meet only here (and in :mod:`imagetalk.view`,
+where a pose is drawn), only through the types in :mod:`imagetalk.types`. The front ends (the CLI, the
+live window, the web app) call this module and nothing below it.
+
+The stages that need OpenCV, numba, PyAV or LiteRT are imported where they are first used, not at the
+top, so that ``imagetalk pinyin`` and ``--help`` start in a fraction of a second
+(``benchmarks/bench_startup.py``); the view's names are loaded on first access (PEP 562).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import importlib
 import itertools
 import json
 import os
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from imagetalk.animate.emotion import EMOTIONS, emotion_weights
+from imagetalk.animate.algebra import concat, first_change_s, shift, shift_spans, since, with_mouth
+from imagetalk.animate.emotion import EMOTIONS
 from imagetalk.animate.export import encode_params, params_json, timeline_from_json, timeline_to_json, visemes_tsv
-from imagetalk.animate.life import (
-    LifeSettings,
-    add_life,
-    blink_weight,
-    head_at,
-    head_depth,
-    move_head,
-    perturb,
-)
-from imagetalk.animate.pose import blend_offsets, mouth_weights
+from imagetalk.animate.life import LifeSettings, add_life
 from imagetalk.animate.timing import TimingRules, build_timeline, shaping_lead_s
-from imagetalk.animate.visemes import SHAPES, viseme
-from imagetalk.errors import FaceNotFoundError, ImageInputError, SettingsError, TimelineFileError, VoiceError
-from imagetalk.face.landmarks import find_faces
-from imagetalk.face.mask import (
-    expression_to_image,
-    fit_image,
-    fit_to_box,
-    fit_to_points,
-    load_expressions,
-    load_fitted_mask,
-    load_talk_mask,
-    load_user_expressions,
-    save_fitted_mask,
-)
+from imagetalk.animate.visemes import viseme
+from imagetalk.errors import FaceNotFoundError, ImageInputError, TimelineFileError, VoiceError
 from imagetalk.files import SampleSpool, atomic_path, read_json
-from imagetalk.media.image import is_video, load_image, video_frames, write_png
-from imagetalk.media.video import frame_count, write_mp4
-from imagetalk.render.face import FaceRenderer
-from imagetalk.render.overlay import draw_mesh
-from imagetalk.speech import DEFAULT_VOICE, VOICE_NAMES, get_voice, speak_clauses, speak_into
-from imagetalk.text.syllables import display_text, format_reading, to_items
-from imagetalk.types import (
-    EmotionSegment,
-    ExpressionPool,
-    FittedMask,
-    MouthKey,
-    Pause,
-    Speech,
-    Syllable,
-    Timeline,
+from imagetalk.settings import LIVE_FPS, LIVE_SIZE_PX, PLAYBACK_LEAD_S, TAIL_S, VIDEO_LEAD_S, Settings
+from imagetalk.speech import (
+    DEFAULT_VOICE,
+    check_pool,
+    ensure_neural_weights,
+    get_voice,
+    list_voices,
+    speak_clauses,
+    speak_into,
+    voices,
 )
+from imagetalk.text.decode import decode_text
+from imagetalk.text.syllables import display_text, format_reading, to_items
+from imagetalk.types import EmotionSegment, ExpressionPool, Face, MouthKey, Pause, Speech, Syllable, Timeline
+
+if TYPE_CHECKING:
+    from imagetalk.view import FaceView
 
 __all__ = [
+    "VIDEO_LEAD_S", "PLAYBACK_LEAD_S", "TAIL_S", "LIVE_FPS", "LIVE_SIZE_PX",
     "Settings", "TimingRules", "LifeSettings", "Face", "Video", "EMOTIONS",
-    "read_face", "fit_face", "load_talk_mask", "expression_pool",
+    "read_face", "fit_face", "expression_pool",
+    "voices", "list_voices", "ensure_neural_weights", "record_pool", "check_pool",
     "speak", "speak_stream", "pad_speech", "lead_for", "speak_padded", "animate", "idle_timeline",
-    "Poser", "pose_at", "renderer", "say", "video_of", "replay", "load_timeline",
-    "write_exports", "items_json", "reading_line", "save_mask", "save_preview",
+    "frames", "offsets", "say", "video_of", "replay", "load_timeline",
+    "shift", "shift_spans", "concat", "with_mouth", "since", "first_change_s",
+    "write_exports", "items_json", "reading_line", "decode_text", "save_mask", "save_preview",
 ]
 
-_MAX_DEFAULT_SIDE = 1920
-#: Mouth shapes that close the lips: emotions may not part the lips while these are shown.
-_LIP_CLOSING = frozenset({"closed", "lip_teeth"})
-_MOUTH_SHAPES = frozenset(SHAPES)
+#: Names loaded on first access, from the modules that need the face stage (OpenCV) and the renderer.
+_LAZY = {**dict.fromkeys(("FaceView", "Poser", "pose_at", "output_size", "draw_mask_overlay"), "imagetalk.view"),
+         **dict.fromkeys(("Box", "box_of", "move_mask_box", "drag_mask", "mask_folds", "expression_from_vertices",
+                          "parse_points"),
+                         "imagetalk.editing"),
+         "load_talk_mask": "imagetalk.face.mask"}
+__all__ += sorted(_LAZY)
 _SENTENCE_ENDS = "。！？!?.…\n"
 _VIDEO_SCAN_S = 10.0
 
 
-@dataclass(frozen=True)
-class Settings:
-    """Everything a user can choose about one utterance; the only copy of each default.
-
-    Attributes
-    ----------
-    fps : int
-        Video frames per second.
-    size : int or None
-        Long side of the output in pixels; ``None`` keeps the image's size (at most 1920).
-    voice : str
-        ``"neural"`` (natural, the default), ``"espeak"`` (fast) or ``"pool:DIR"``.
-    rate : float
-        Speaking rate, 1.0 is normal.
-    timing : TimingRules
-        The paper's b and c, and the coarticulation method.
-    life : LifeSettings
-        Blinking, head motion and perturbation.
-    emotions : tuple of (str, float)
-        Emotions and strengths held under the speech, one per sentence; the
-        last one holds for the rest. Empty for none.
-    ease : bool
-        Ease in and out between key frames instead of the paper's linear morph.
-    """
-
-    fps: int = 30
-    size: int | None = None
-    voice: str = DEFAULT_VOICE
-    rate: float = 1.0
-    timing: TimingRules = field(default_factory=TimingRules)
-    life: LifeSettings = field(default_factory=LifeSettings)
-    emotions: tuple[tuple[str, float], ...] = ()
-    ease: bool = False
-
-    def __post_init__(self) -> None:
-        for name, _strength in self.emotions:
-            if name not in EMOTIONS:
-                raise SettingsError(f"unknown emotion {name!r}; use one of {', '.join(EMOTIONS)}")
-        if not 1 <= self.fps <= 120:
-            raise SettingsError(f"--fps {self.fps} is out of range; use 1 to 120 (30 is usual)")
-        if self.size is not None and not 32 <= self.size <= 4096:
-            raise SettingsError(f"--size {self.size} is out of range; use 32 to 4096 pixels")
-        if self.voice not in ("neural", "espeak") and not self.voice.startswith("pool:"):
-            raise SettingsError(f"unknown voice {self.voice!r}; use one of: {', '.join(VOICE_NAMES)}")
-
-
-@dataclass(frozen=True, eq=False)
-class Face:
-    """A picture with the Talk Mask fitted to it.
-
-    Attributes
-    ----------
-    image : (H, W, 3) uint8 array
-        The neutral face, RGB, cropped to even width and height.
-    mask : FittedMask
-        The Talk Mask on this image.
-    """
-
-    image: np.ndarray
-    mask: FittedMask
+def __getattr__(name: str) -> Any:
+    # The view and the editors pull in the face stage (OpenCV): loaded only when a front end first asks.
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True, eq=False)
 class Video:
-    """A talking face: sound, mouth timeline, and every frame as a function of time.
+    """A talking face as plain data: the face, its speech, its timeline and the frame rate.
+
+    Frames come from a :class:`FaceView` of the face (:func:`frames`); the methods below build one
+    view on first use and keep it, for a one-line Python API.
 
     Attributes
     ----------
+    face : Face
+        The fitted face being animated.
     speech : Speech
         Audio and the time span of every syllable.
     timeline : Timeline
-        The mouth key frames.
+        Everything that moves, on the speech's clock.
     fps : int
-        Frames per second for :meth:`frames` and :meth:`save`.
-    frame_at : callable
-        ``frame_at(time_s) -> (H, W, 3) uint8`` RGB frame.
-    pose_at : callable
-        ``pose_at(time_s) -> (V, 2)`` mask vertices in source-image pixels.
-    face : Face
-        The fitted face being animated.
+        Frames per second.
+    size : int or None
+        Long side of the frames in pixels; ``None`` keeps the image's size (at most 1920).
+    pool : ExpressionPool or None
+        The key-frame expressions; ``None`` for the packaged ones.
     """
 
+    face: Face
     speech: Speech
     timeline: Timeline
     fps: int
-    frame_at: Callable[[float], np.ndarray]
-    pose_at: Callable[[float], np.ndarray]
-    face: Face
+    size: int | None = None
+    pool: ExpressionPool | None = None
+
+    @functools.cached_property
+    def view(self) -> FaceView:
+        """The face's view at this video's size, built once."""
+        from imagetalk.view import FaceView
+
+        return FaceView.of(self.face, self.size, self.pool)
 
     @property
     def n_frames(self) -> int:
         """Frames needed to cover the whole utterance."""
+        from imagetalk.media.video import frame_count
+
         return frame_count(self.speech.duration_s, self.fps)
+
+    def frame_at(self, time_s: float) -> np.ndarray:
+        """The ``(H, W, 3)`` uint8 RGB frame at ``time_s``."""
+        return self.view.frame(self.timeline, time_s)
+
+    def pose_at(self, time_s: float) -> np.ndarray:
+        """Every mask vertex at ``time_s``, ``(V, 2)`` in source-image pixels."""
+        return self.view.pose(self.timeline, time_s)
 
     def frames(self) -> Iterator[np.ndarray]:
         """Every frame, in order."""
-        for index in range(self.n_frames):
-            yield self.frame_at(index / self.fps)
+        return frames(self, self.view)
 
     def offsets(self) -> Iterator[np.ndarray]:
         """Each frame's vertex positions minus the neutral ones, in source pixels."""
-        for index in range(self.n_frames):
-            yield self.pose_at(index / self.fps) - self.face.mask.vertices_px
+        return offsets(self, self.view)
 
     def save(self, path: str | os.PathLike[str], progress: bool = False) -> Path:
         """Write an MP4 with H.264 video and AAC audio (atomically)."""
+        from imagetalk.media.video import write_mp4
+
         return write_mp4(path, self.frames(), self.n_frames, self.fps, self.speech.audio,
                          self.speech.sample_rate, progress=progress)
 
@@ -204,6 +162,9 @@ def read_face(path: str | os.PathLike[str], frame_time_s: float | None = None) -
     (image, description)
         RGB pixels and a short description of where they came from.
     """
+    from imagetalk.face.landmarks import find_faces
+    from imagetalk.media.image import is_video, load_image, video_frames
+
     if not is_video(path):
         return load_image(path), str(path)
     start = frame_time_s or 0.0
@@ -244,6 +205,8 @@ def fit_face(image: np.ndarray, name: str = "the image", mask_path: str | os.Pat
     FaceNotFoundError
         If landmarks are needed and no face is found.
     """
+    from imagetalk.face.mask import fit_image, fit_to_box, fit_to_points, load_fitted_mask, load_talk_mask
+
     height, width = image.shape[:2]
     image = np.ascontiguousarray(image[: height - height % 2, : width - width % 2])
     size = (image.shape[1], image.shape[0])
@@ -263,6 +226,17 @@ def _voice(name: str):
     return get_voice(name)
 
 
+def record_pool(folder: str | os.PathLike[str], voice: str = DEFAULT_VOICE, progress=None,
+                overwrite: bool = False):
+    """Fill ``folder`` with every syllable spoken by ``voice``: the paper's phoneme pool (``imagetalk pool build``).
+
+    Returns the pool's report (``.summary()``, ``.complete``); see :func:`imagetalk.speech.build_pool`.
+    """
+    from imagetalk.speech import build_pool
+
+    return build_pool(folder, get_voice(voice), progress=progress, overwrite=overwrite)
+
+
 def speak(text: str, voice: str = DEFAULT_VOICE, rate: float = 1.0) -> Speech:
     """Chinese text to audio with the time span of every syllable.
 
@@ -278,7 +252,7 @@ def speak_stream(text: str, voice: str = DEFAULT_VOICE, rate: float = 1.0) -> It
     return speak_clauses(_voice(voice), to_items(text), rate)
 
 
-def pad_speech(speech: Speech, lead_s: float = 0.25, tail_s: float = 0.35) -> Speech:
+def pad_speech(speech: Speech, lead_s: float = VIDEO_LEAD_S, tail_s: float = TAIL_S) -> Speech:
     """Silence before and after the speech.
 
     The mouth must take its shape before the first sound (paper §4.1, rule 1)
@@ -289,11 +263,11 @@ def pad_speech(speech: Speech, lead_s: float = 0.25, tail_s: float = 0.35) -> Sp
     tail = round(tail_s * speech.sample_rate)
     audio = np.concatenate([np.zeros(lead, np.float32), np.asarray(speech.audio, np.float32),
                             np.zeros(tail, np.float32)])
-    return Speech(audio, speech.sample_rate, speech.items, _shifted(speech.spans_s, lead / speech.sample_rate),
+    return Speech(audio, speech.sample_rate, speech.items, shift_spans(speech.spans_s, lead / speech.sample_rate),
                   speech.voice)
 
 
-def lead_for(speech: Speech, settings: Settings = Settings(), most_s: float = 0.1) -> float:
+def lead_for(speech: Speech, settings: Settings = Settings(), most_s: float = PLAYBACK_LEAD_S) -> float:
     """The shortest lead silence that lets the mouth shape the first syllable before its sound.
 
     For playback that should start at once (the web page, the live window):
@@ -304,12 +278,8 @@ def lead_for(speech: Speech, settings: Settings = Settings(), most_s: float = 0.
     return min(most_s, shaping_lead_s(speech.items, speech.spans_s, settings.timing))
 
 
-def _shifted(spans: tuple[tuple[float, float], ...], shift_s: float) -> tuple[tuple[float, float], ...]:
-    return tuple((start + shift_s, end + shift_s) for start, end in spans)
-
-
-def speak_padded(text: str, voice: str = DEFAULT_VOICE, rate: float = 1.0, lead_s: float = 0.25,
-                 tail_s: float = 0.35) -> Speech:
+def speak_padded(text: str, voice: str = DEFAULT_VOICE, rate: float = 1.0, lead_s: float = VIDEO_LEAD_S,
+                 tail_s: float = TAIL_S) -> Speech:
     """``pad_speech(speak(text, voice, rate), lead_s, tail_s)``, without holding the sound track in memory.
 
     The text is spoken clause by clause (:func:`~imagetalk.speech.speak_into`)
@@ -336,7 +306,7 @@ def speak_padded(text: str, voice: str = DEFAULT_VOICE, rate: float = 1.0, lead_
             raise VoiceError(f"voice {voice!r} announced {sample_rate} Hz but spoke at {joined.sample_rate} Hz")
         spool.append(np.zeros(tail, np.float32))
         audio = spool.samples()
-    return Speech(audio, sample_rate, joined.items, _shifted(joined.spans_s, lead / sample_rate), joined.voice)
+    return Speech(audio, sample_rate, joined.items, shift_spans(joined.spans_s, lead / sample_rate), joined.voice)
 
 
 def animate(speech: Speech, settings: Settings = Settings(), seed: int = 0) -> Timeline:
@@ -373,103 +343,20 @@ def _sentence_emotions(speech: Speech, emotions: tuple[tuple[str, float], ...]) 
                  for (start, end), (name, strength) in zip(itertools.pairwise(bounds), emotions, strict=False))
 
 
-@dataclass(frozen=True, eq=False)
-class Poser:
-    """What :func:`pose_at` needs to know about a face, computed once."""
-
-    face: Face
-    pool: ExpressionPool
-    lip_pairs: np.ndarray
-    moving: np.ndarray
-    centre_px: np.ndarray
-    radius_px: float
-    closure_px: np.ndarray
-    depth: np.ndarray
-
-    @classmethod
-    def for_face(cls, face: Face, pool: ExpressionPool | None = None) -> Poser:
-        generic = load_talk_mask()
-        pool = pool or load_expressions()
-        upper, lower = generic.groups["inner_lip_upper"], generic.groups["inner_lip_lower"]
-        moving = generic.roles == "face"
-        oval = face.mask.vertices_px[list(generic.groups["face_oval"])]
-        centre, radius = oval.mean(axis=0), float(np.ptp(oval[:, 0])) / 2 or 1.0
-        return cls(face, pool, np.array(list(zip(upper, lower, strict=True))), moving, centre, radius,
-                   _closure(face.mask.vertices_px, generic.groups),
-                   head_depth(face.mask.vertices_px[moving], centre, radius))
+def frames(video: Video, view: FaceView | None = None) -> Iterator[np.ndarray]:
+    """Every frame of ``video``, in order, drawn by ``view`` (the video's own if ``None``)."""
+    view = view or video.view
+    for index in range(video.n_frames):
+        yield view.frame(video.timeline, index / video.fps)
 
 
-def _closure(vertices: np.ndarray, groups: dict[str, tuple[int, ...]]) -> np.ndarray:
-    """Offsets (pixels) that close a mouth the source shows open, such as a smile with teeth.
-
-    The mouth shapes are offsets from a closed mouth. On a face whose picture
-    has parted lips, each shape is applied on top of this closure, so the lips
-    still meet for b p m; at rest the picture is shown as it is.
-    """
-    closure = np.zeros_like(vertices)
-    for name, outer in (("inner_lip_upper", "outer_lip_upper"), ("inner_lip_lower", "outer_lip_lower")):
-        partner = "inner_lip_lower" if name == "inner_lip_upper" else "inner_lip_upper"
-        for index, (own, other) in enumerate(zip(groups[name], groups[partner], strict=True)):
-            closure[own] = (vertices[other] - vertices[own]) / 2
-            # The outer lip follows most of the way, so the lip keeps most of its thickness.
-            closure[groups[outer][index]] = 0.7 * closure[own]
-    return closure
-
-
-def pose_at(poser: Poser, timeline: Timeline, time_s: float) -> np.ndarray:
-    """Every mask vertex, in image pixels, at ``time_s``: a pure function of the timeline.
-
-    The mouth key frames, the blink and the emotions blend as expression
-    offsets (paper §2.1-§2.2); head motion and perturbation then move the
-    face inside its fixed guard ring (§5.3, §5.5).
-    """
-    weights = mouth_weights(timeline, time_s)
-    blink = blink_weight(timeline.blinks_s, time_s)
-    if blink > 0:
-        weights["blink"] = blink
-    held = emotion_weights(timeline.emotions, time_s)
-    weights.update(held)
-    offsets = blend_offsets(poser.pool, weights, poser.lip_pairs, _LIP_CLOSING, frozenset(held))
-    vertices = expression_to_image(poser.face.mask, offsets)
-    speaking = sum(w for name, w in weights.items() if name in _MOUTH_SHAPES and name != "rest")
-    if speaking:
-        vertices = vertices + min(speaking, 1.0) * poser.closure_px
-    vertices = move_head(vertices, poser.moving, poser.centre_px, poser.radius_px, head_at(timeline.head, time_s),
-                         poser.depth)
-    vertices = perturb(vertices, poser.moving, poser.centre_px, poser.radius_px, time_s, timeline.jitter_px,
-                       timeline.seed)
-    # A face that touches the picture's edge (a chin on the bottom row) must not be pulled past it: what lies
-    # beyond the edge is unknown, and sampling it smears the edge row into streaks.
-    width, height = poser.face.mask.image_size_px
-    vertices[poser.moving] = np.clip(vertices[poser.moving], 0.0, [width - 1.0, height - 1.0])
-    return vertices
-
-
-def renderer(face: Face, timeline: Timeline, settings: Settings = Settings(), pool: ExpressionPool | None = None
-             ) -> Callable[[float], np.ndarray]:
-    """``frame_at(time_s)`` for one face and one timeline (``pool``: the expressions, packaged by default)."""
-    generic = load_talk_mask()
-    poser = Poser.for_face(face, pool)
-    height, width = face.image.shape[:2]
-    scale = 1.0
-    long_side = max(width, height)
-    target = settings.size or min(long_side, _MAX_DEFAULT_SIDE)
-    if target != long_side:
-        scale = target / long_side
-    out_size = (max(2, round(width * scale / 2) * 2), max(2, round(height * scale / 2) * 2))
-    groups = generic.groups
-    face_renderer = FaceRenderer(
-        face.image, face.mask.vertices_px, face.mask.triangles,
-        inner_lip_upper=groups["inner_lip_upper"], inner_lip_lower=groups["inner_lip_lower"],
-        outer_lip_upper=groups["outer_lip_upper"], outer_lip_lower=groups["outer_lip_lower"],
-        eyes=[(groups["right_eye_upper"], groups["right_eye_lower"]),
-              (groups["left_eye_upper"], groups["left_eye_lower"])],
-        output_size=out_size)
-
-    def frame_at(time_s: float) -> np.ndarray:
-        return face_renderer.render(pose_at(poser, timeline, time_s))
-
-    return frame_at
+def offsets(video: Video, view: FaceView | None = None) -> Iterator[np.ndarray]:
+    """Each frame's vertex positions minus the neutral ones, in source pixels: what the web page and
+    the parameter stream carry instead of pixels."""
+    view = view or video.view
+    neutral = video.face.mask.vertices_px
+    for index in range(video.n_frames):
+        yield view.pose(video.timeline, index / video.fps) - neutral
 
 
 def say(image: str | os.PathLike[str] | np.ndarray | Face, text: str, settings: Settings = Settings(),
@@ -515,10 +402,8 @@ def say(image: str | os.PathLike[str] | np.ndarray | Face, text: str, settings: 
 
 def video_of(face: Face, speech: Speech, timeline: Timeline, settings: Settings = Settings(),
              pool: ExpressionPool | None = None) -> Video:
-    """Put a face, its speech and its timeline together into a :class:`Video`."""
-    poser = Poser.for_face(face, pool)
-    return Video(speech, timeline, settings.fps, renderer(face, timeline, settings, pool),
-                 functools.partial(pose_at, poser, timeline), face)
+    """Put a face, its speech and its timeline together into a :class:`Video` at the settings' fps and size."""
+    return Video(face, speech, timeline, settings.fps, settings.size, pool)
 
 
 def replay(face: Face, timeline: Timeline, settings: Settings = Settings(), pool: ExpressionPool | None = None
@@ -531,6 +416,8 @@ def replay(face: Face, timeline: Timeline, settings: Settings = Settings(), pool
 
 def expression_pool(path: str | os.PathLike[str] | None = None) -> ExpressionPool:
     """The packaged expressions, with a user's pool file (``--pool``) on top if given."""
+    from imagetalk.face.mask import load_expressions, load_user_expressions
+
     base = load_expressions()
     return base if path is None else load_user_expressions(path, base)
 
@@ -545,6 +432,8 @@ def load_timeline(path: str | os.PathLike[str]) -> Timeline:
     """
     raw = read_json(path, TimelineFileError, "timeline", "write one with 'imagetalk say ... --timeline OUT.json'",
                     "write it again with --timeline")
+    from imagetalk.face.mask import load_expressions
+
     return timeline_from_json(raw, known_shapes=load_expressions().names)
 
 
@@ -591,11 +480,17 @@ def reading_line(text: str, script: str | None = None) -> str:
 
 def save_mask(face: Face, path: str | os.PathLike[str]) -> None:
     """Save the face's fitted mask as JSON (for ``--mask``)."""
+    from imagetalk.face.mask import save_fitted_mask
+
     save_fitted_mask(face.mask, path)
 
 
 def save_preview(face: Face, path: str | os.PathLike[str]) -> None:
     """Draw the fitted mesh over the image and write it as PNG (atomically)."""
+    from imagetalk.face.mask import load_talk_mask
+    from imagetalk.media.image import write_png
+    from imagetalk.render.overlay import draw_mesh
+
     picture = draw_mesh(face.image, face.mask.vertices_px, face.mask.triangles,
                         fixed=load_talk_mask().roles != "face")
     write_png(path, picture)

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from imagetalk.options import check_options, option
 from imagetalk.types import HeadKey, Timeline
 
 __all__ = ["LifeSettings", "add_life", "blink_times", "blink_weight", "head_curve", "head_at", "head_depth",
@@ -26,6 +27,8 @@ __all__ = ["LifeSettings", "add_life", "blink_times", "blink_weight", "head_curv
 _BLINK_CLOSE_S = 0.06  # lids close fast ...
 _BLINK_OPEN_S = 0.10  # ... and open more slowly; a blink lasts 100-200 ms (paper §5.4)
 _DOUBLE_BLINK_CHANCE = 0.15
+#: How long one blink acts on the lids, from its start.
+BLINK_S = _BLINK_CLOSE_S + _BLINK_OPEN_S
 HEAD_SAMPLE_HZ = 20.0
 #: How far the head moves at strength 1, as fractions of the face's half width.
 _YAW_SHIFT, _PITCH_SHIFT, _ROLL_RAD = 0.035, 0.025, 0.025
@@ -46,15 +49,14 @@ class LifeSettings:
         Amplitude of the smooth perturbation of the control vertices (paper: 1-3 px).
     """
 
-    blink: bool = True
-    head: float = 1.0
-    jitter_px: float = 1.0
+    blink: bool = option(True, "keep the eyes open", flag="--no-blink", invert=True)
+    head: float = option(1.0, "head motion strength (0 keeps the head still)", flag="--head", low=0.0, high=2.0,
+                         metavar="0..2")
+    jitter_px: float = option(1.0, "perturbation of the mask (paper: 1-3)", flag="--jitter", low=0.0, high=5.0,
+                              unit="pixels", metavar="PX")
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.head <= 2.0:
-            raise ValueError(f"head motion {self.head} is out of range; use 0 to 2")
-        if not 0.0 <= self.jitter_px <= 5.0:
-            raise ValueError(f"jitter {self.jitter_px} px is out of range; use 0 to 5")
+        check_options(self)
 
 
 def blink_times(duration_s: float, seed: int) -> np.ndarray:
