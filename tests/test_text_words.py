@@ -19,14 +19,24 @@ EDGE_RUNS = ["〇", "二〇二四年", "㐀的", "的㐀㐁的", "﨑玉", "𠀀
              "研究生命起源", "结婚的和尚未结婚的", "南京市长江大桥"]  # fmt: skip
 
 
-@pytest.fixture
-def index(tmp_path, monkeypatch):
-    """A fresh index built into a temporary cache folder."""
-    monkeypatch.setenv("IMAGETALK_CACHE", str(tmp_path))
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    """A cache folder with an index built into it (once: building takes about a second)."""
+    folder = tmp_path_factory.mktemp("cache")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("IMAGETALK_CACHE", str(folder))
+        words._index.cache_clear()
+        assert words._index() is not None and (folder / words._INDEX_NAME).is_file()
     words._index.cache_clear()
-    built = words._index()
-    assert built is not None and (tmp_path / words._INDEX_NAME).is_file()
-    yield built
+    return folder
+
+
+@pytest.fixture
+def index(cache, monkeypatch):
+    """The index in ``cache``, opened afresh."""
+    monkeypatch.setenv("IMAGETALK_CACHE", str(cache))
+    words._index.cache_clear()
+    yield words._index()
     words._index.cache_clear()
 
 
@@ -61,8 +71,8 @@ def test_index_has_jiebas_frequencies(index, jieba_tokenizer):
         assert words.is_word(text) == (freq.get(text, 0) > 0)
 
 
-def test_a_stale_index_is_rebuilt(index, tmp_path):
-    path = tmp_path / words._INDEX_NAME
+def test_a_stale_index_is_rebuilt(index, cache):
+    path = cache / words._INDEX_NAME
     data = bytearray(path.read_bytes())
     struct.pack_into("<Q", data, 16, 12345)  # another dictionary's mtime
     path.write_bytes(bytes(data))
