@@ -75,6 +75,23 @@ def test_upload_fits_the_mask_and_serves_the_image_once(client, session, astrona
     assert len(info["triangles"]) == len(MASK.triangles) and "inner_lip_upper" in info["groups"]
 
 
+def test_the_page_is_offered_what_the_settings_declare(client):
+    """The voices, methods and slider ranges come from the settings' declarations and the voice registry."""
+    from imagetalk.options import option_of
+
+    info = client.get("/api/info").json()
+    assert info["voices"][0] == pipeline.Settings().voice and "espeak" in info["voices"]
+    assert not any(":" in name or name == "pool" for name in info["voices"]), "no voice may name a server folder"
+    assert info["coarticulation"] == ["continuous", "neutral"]
+    for name, cls, field in (("rate", pipeline.Settings, "rate"), ("head", pipeline.LifeSettings, "head"),
+                             ("jitter", pipeline.LifeSettings, "jitter_px")):
+        facts = option_of(cls, field)
+        assert (info["ranges"][name]["low"], info["ranges"][name]["high"]) == (facts.low, facts.high)
+        assert info["ranges"][name]["default"] == getattr(cls(), field)
+    html = client.get("/").text
+    assert "<option" not in html.split('id="voice"')[1].split("</select>")[0], "the page repeats no voice"
+
+
 def test_speak_sends_wav_and_a_small_vertex_stream(client, session):
     import base64
 

@@ -30,6 +30,8 @@ def info(state: StateDep):
     generic = generic_mask()
     return {"voices": list(CHOICES.voices), "sample_rates": dict(state.sample_rates),
             "emotions": list(pipeline.EMOTIONS), "coarticulation": list(CHOICES.coarticulation),
+            "ranges": {name: {"default": r.default, "low": r.low, "high": r.high}
+                       for name, r in CHOICES.ranges.items()},
             "fps": state.settings.fps, "max_text": MAX_TEXT_CHARS, "max_upload": state.settings.max_upload_bytes,
             "triangles": generic.triangles.tolist(),
             "groups": {name: list(ids) for name, ids in generic.groups.items()},

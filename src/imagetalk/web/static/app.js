@@ -166,14 +166,28 @@ function wireEditor() {
   $("edit-mask").addEventListener("change", () => overlay.classList.toggle("editing", $("edit-mask").checked));
 }
 
+// The paper's names for the two coarticulation methods (section 4.2).
+const METHOD_LABELS = { continuous: "continuous (b)", neutral: "neutral (a)" };
+
+// The voices, methods and ranges come from the server, which reads them from the settings' own
+// declarations: the page repeats no default and no bound.
+function applyChoices(info) {
+  const options = (names, label) => names.map((name) => new Option(label(name), name));
+  $("voice").replaceChildren(...options(info.voices, (name) => name));
+  $("coarticulation").replaceChildren(...options(info.coarticulation, (name) => METHOD_LABELS[name] || name));
+  $("emotion").append(...options(info.emotions, (name) => name));
+  for (const [name, range] of Object.entries(info.ranges || {})) {
+    const input = $(name);
+    if (input) Object.assign(input, { min: range.low, max: range.high, value: range.default });
+  }
+}
+
 async function start() {
   if (debugRequested()) showDebugSwitches($("controls"));
   let info;
   try { info = await api.serverInfo(); } catch (_) { return; }
   page = build(info);
-  for (const name of info.emotions) {
-    const o = document.createElement("option"); o.value = o.textContent = name; $("emotion").append(o);
-  }
+  applyChoices(info);
   wireFace();
   wireSpeech();
   wireEditor();
