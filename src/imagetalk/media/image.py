@@ -1,8 +1,10 @@
 """Reading the user's picture: a still image or a frame of a video clip.
 
 The paper takes faces from photographs, video clips and drawings. Still
-images go through OpenCV (which applies EXIF orientation); anything OpenCV
-cannot read, such as GIF, WebP animations and video files, goes through PyAV.
+images go through OpenCV (which applies EXIF orientation); phone photos (HEIC,
+AVIF) through Pillow and pillow-heif (``phone.py``, the ``heic`` extra); anything
+else OpenCV cannot read, such as GIF, WebP animations and video files, goes
+through PyAV.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import numpy as np
 
 from imagetalk.errors import ImageInputError, OutputError
 from imagetalk.files import atomic_path
+from imagetalk.media.phone import decode_phone_photo, phone_format
 
 __all__ = ["load_image", "video_frames", "is_video", "to_rgb8", "write_png"]
 
@@ -118,9 +121,11 @@ def load_image(path: str | os.PathLike[str]) -> np.ndarray:
     Parameters
     ----------
     path : path-like
-        PNG, JPEG, BMP, TIFF, WebP ...; 16-bit, grey, palette and transparent
-        images are converted. EXIF orientation is honoured. Pictures larger
-        than :data:`MAX_SIDE_PX` are shrunk to it.
+        PNG, JPEG, BMP, TIFF, WebP ...; HEIC and AVIF with the ``heic`` extra
+        (told by their header, not their name). 16-bit, grey, palette and
+        transparent images are converted. EXIF orientation (and HEIF's
+        rotation and mirror boxes) is honoured. Pictures larger than
+        :data:`MAX_SIDE_PX` are shrunk to it.
 
     Returns
     -------
@@ -129,7 +134,8 @@ def load_image(path: str | os.PathLike[str]) -> np.ndarray:
     Raises
     ------
     ImageInputError
-        If the file is missing, empty, truncated or not an image.
+        If the file is missing, empty, truncated or not an image, or is a
+        HEIC or AVIF photo and the ``heic`` extra is not installed.
     """
     name = str(path)
     try:
@@ -142,6 +148,9 @@ def load_image(path: str | os.PathLike[str]) -> np.ndarray:
         raise ImageInputError(f"image {name!r} cannot be read ({error.strerror}); check its permissions") from None
     if not data:
         raise ImageInputError(f"image {name!r} is empty; {_FIX}")
+    phone = phone_format(data)
+    if phone is not None:
+        return _check_size(to_rgb8(_limit(decode_phone_photo(data, phone, name))), name)
     # OpenCV decodes half a JPEG without complaint (the rest comes out grey): check its end marker.
     if data[:2] == b"\xff\xd8" and not data.rstrip(b"\0\r\n ").endswith(b"\xff\xd9"):
         raise ImageInputError(f"{name!r} is a truncated JPEG; {_FIX}")
