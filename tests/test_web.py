@@ -311,3 +311,16 @@ def test_idle_sessions_are_dropped_without_waiting_for_a_request(astronaut):
     while len(store) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert len(store) == 0
+
+
+@pytest.mark.parametrize("suffix", [".heic", ".avif"])
+def test_a_phone_photo_can_be_uploaded(client, astronaut, tmp_path, suffix):
+    """HEIC and AVIF are told by their header and decoded by the phone-photo extra, as on the command line."""
+    image = pytest.importorskip("PIL.Image")
+    heif = pytest.importorskip("pillow_heif")
+    heif.register_heif_opener()
+    path = tmp_path / f"face{suffix}"
+    image.fromarray(astronaut).save(path)
+    answer = client.post("/api/face", files={"file": (path.name, path.read_bytes(), "application/octet-stream")})
+    assert answer.status_code == 200, answer.text
+    assert (answer.json()["width"], answer.json()["height"]) == (512, 512)

@@ -48,7 +48,8 @@ from imagetalk.speech import (
     voices,
 )
 from imagetalk.text.decode import decode_text
-from imagetalk.text.syllables import display_text, format_reading, to_items
+from imagetalk.text.show import items_json, reading_line
+from imagetalk.text.syllables import to_items
 from imagetalk.types import EmotionSegment, ExpressionPool, Face, MouthKey, Pause, Speech, Syllable, Timeline
 
 if TYPE_CHECKING:
@@ -57,7 +58,7 @@ if TYPE_CHECKING:
 __all__ = [
     "VIDEO_LEAD_S", "PLAYBACK_LEAD_S", "TAIL_S", "LIVE_FPS", "LIVE_SIZE_PX",
     "Settings", "TimingRules", "LifeSettings", "Face", "Video", "EMOTIONS",
-    "read_face", "fit_face", "expression_pool",
+    "read_face", "phone_photo_kind", "fit_face", "expression_pool",
     "voices", "list_voices", "ensure_neural_weights", "record_pool", "check_pool",
     "speak", "speak_stream", "pad_speech", "lead_for", "speak_padded", "animate", "idle_timeline",
     "frames", "offsets", "say", "video_of", "replay", "load_timeline",
@@ -149,6 +150,13 @@ class Video:
 
         return write_mp4(path, self.frames(), self.n_frames, self.fps, self.speech.audio,
                          self.speech.sample_rate, progress=progress)
+
+
+def phone_photo_kind(data: bytes) -> str | None:
+    """``"HEIC"`` or ``"AVIF"`` when ``data`` begins like a phone photo of that kind, else ``None``."""
+    from imagetalk.media.phone import phone_format
+
+    return phone_format(data)
 
 
 def read_face(path: str | os.PathLike[str], frame_time_s: float | None = None) -> tuple[np.ndarray, str]:
@@ -453,29 +461,6 @@ def write_exports(video: Video, timeline_path: str | None = None, visemes_path: 
                 temp.write_text(json.dumps(params_json(video.offsets(), video.fps)), encoding="utf-8")
             else:
                 temp.write_bytes(encode_params(video.offsets(), video.fps))
-
-
-def items_json(text: str, script: str | None = None) -> list[dict[str, object]]:
-    """The syllables and pauses of ``text`` as JSON-ready dictionaries (``imagetalk pinyin --json``).
-
-    ``script`` (``"traditional"`` or ``"simplified"``) changes only how the text is shown.
-    """
-    result: list[dict[str, object]] = []
-    for item in to_items(text):
-        if isinstance(item, Syllable):
-            result.append({"text": display_text(item.text, script), "pinyin": item.pinyin, "spoken": item.spoken,
-                           "initial": item.initial, "final": item.final, "zhuyin": item.zhuyin,
-                           "word": item.word})
-        else:
-            result.append({"pause": round(item.seconds, 3), "text": item.text})
-    return result
-
-
-def reading_line(text: str, script: str | None = None) -> str:
-    """How ``text`` is read, on one line: the text, its Zhuyin and its spoken pinyin."""
-    items = tuple(dataclasses.replace(item, text=display_text(item.text, script)) if isinstance(item, Syllable)
-                  else item for item in to_items(text))
-    return format_reading(items)
 
 
 def save_mask(face: Face, path: str | os.PathLike[str]) -> None:

@@ -43,8 +43,11 @@ def decode_face(data: bytes, max_side: int) -> pipeline.Face:
         that cannot be read or holds no face.
     """
     kind, size = sniff_image(data)
+    # A phone photo's size is only known once it is decoded; it is checked below.
+    kind = kind or (pipeline.phone_photo_kind(data) or "").lower()
     if not kind:
-        raise WebError(415, "that file is not a PNG, JPEG, WebP, GIF or BMP image; choose a photo or drawing of a face")
+        raise WebError(415, "that file is not a PNG, JPEG, WebP, GIF, BMP, HEIC or AVIF image; choose a photo or "
+                       "drawing of a face")
     if size is not None and max(size) > max_side:
         raise WebError(413, f"the image is {size[0]}x{size[1]} pixels; the limit is {max_side} pixels a side")
     with tempfile.TemporaryDirectory(prefix="imagetalk-web-") as folder:
