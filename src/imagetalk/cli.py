@@ -105,7 +105,8 @@ def _face_arguments(command: argparse.ArgumentParser) -> None:
 
 
 def _output_arguments(command: argparse.ArgumentParser) -> None:
-    command.add_argument("-o", "--output", default=None, metavar="OUT.mp4", help="the video to write")
+    command.add_argument("-o", "--output", default=None, metavar="OUT.mp4",
+                         help="the video to write: .mp4, .mov, .mkv, .webm, .gif, or DIR/ for PNG frames and a WAV")
     command.add_argument("--seed", type=int, default=0, help="makes blinking and motion reproducible")
     _settings_arguments(command)
     command.add_argument("--pool", metavar="POOL.json", help="use your own key-frame expressions (saved by the "
@@ -246,20 +247,32 @@ def _settings(args: argparse.Namespace) -> Settings:
                     emotions=parse_emotions(args.emotion), ease=args.ease)
 
 
-def _check_output(path: str, *inputs: str | None) -> None:
+def _check_output(path: str, *inputs: str | None, check=check_output_path) -> None:
     target = Path(path)
     for source in inputs:
         if source and Path(source).exists() and target.exists() and os.path.samefile(source, target):
             raise SettingsError(f"the output {path!r} is the input file; choose another output path")
-    check_output_path(target)
+    check(target)
+
+
+def _video_output(path: str, *inputs: str | None) -> str:
+    """The video's path, its format chosen (and checked) by the name, before any work; say what the name implies."""
+    from imagetalk import pipeline
+
+    output = pipeline.check_video_output(path)
+    _check_output(str(output.path), *inputs, check=lambda _target: None)
+    if output.suffix_added:
+        print(f"imagetalk: writing {output} (no extension given)", file=sys.stderr)
+    if output.format.warning:
+        print(f"imagetalk: {output.format.warning.format(name=output)}", file=sys.stderr)
+    return str(output)
 
 
 def _run_say(args: argparse.Namespace, image_path: str, text: str | None, face_args: argparse.Namespace | None
              ) -> int:
     from imagetalk import pipeline
 
-    output = args.output or "out.mp4"
-    _check_output(output, image_path, getattr(args, "mask", None))
+    output = _video_output(args.output or "out.mp4", image_path, getattr(args, "mask", None))
     for extra in (args.timeline, args.visemes, args.params):
         if extra:
             _check_output(extra, image_path)

@@ -12,6 +12,7 @@ import contextlib
 import json
 import mmap
 import os
+import shutil
 import tempfile
 import time
 from collections.abc import Iterator
@@ -22,7 +23,7 @@ import numpy as np
 
 from imagetalk.errors import ImageTalkError, OutputError
 
-__all__ = ["atomic_path", "check_output_path", "read_json", "SampleSpool", "release_pages"]
+__all__ = ["atomic_path", "atomic_folder", "check_output_path", "read_json", "SampleSpool", "release_pages"]
 
 
 #: A temporary file this old was left by a killed process (SIGKILL cannot be caught): it is removed.
@@ -91,14 +92,59 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     temp = Path(name)
     try:
         yield temp
-        # mkstemp makes the file private (0600); give it the permissions a plain open() would.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temp, 0o666 & ~umask)
+        _open_permissions(temp, 0o666)
         os.replace(temp, target)
     except BaseException:
         temp.unlink(missing_ok=True)
         raise
+
+
+def _open_permissions(path: Path, mode: int) -> None:
+    """What a plain open() or mkdir() would have given (mkstemp and mkdtemp make private ones)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, mode & ~umask)
+
+
+@contextlib.contextmanager
+def atomic_folder(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """A temporary folder beside ``path`` that becomes ``path`` only if the block succeeds.
+
+    The caller has checked that ``path``, if it exists, may be replaced (see
+    :func:`imagetalk.media.formats.check_video_output`): an old folder is moved
+    aside, the new one renamed into place, then the old one removed. On any
+    exception the temporary folder and all in it are removed; after SIGKILL it
+    stays under its hidden name, and is removed by a later run after a day.
+
+    Yields
+    ------
+    Path
+        The folder to fill, in the same parent (so the rename is atomic).
+    """
+    target = Path(path)
+    now = time.time()
+    for stale in target.parent.glob(f".{target.name}.*.part"):
+        with contextlib.suppress(OSError):
+            if stale.is_dir() and now - stale.stat().st_mtime > _STALE_PART_S:
+                shutil.rmtree(stale)
+    try:
+        temp = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.", suffix=".part"))
+    except OSError as error:
+        raise OutputError(f"cannot write into {str(target.parent)!r} ({error.strerror}); choose another "
+                          "output path") from None
+    try:
+        yield temp
+        _open_permissions(temp, 0o777)
+        old = None
+        if target.is_dir() and any(target.iterdir()):
+            old = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.", suffix=".old"))
+            os.replace(target, old)  # onto the empty folder just made
+        os.replace(temp, target)  # over a missing or empty folder: one rename
+    except BaseException:
+        shutil.rmtree(temp, ignore_errors=True)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def read_json(path: str | os.PathLike[str], error: type[ImageTalkError], what: str, missing_fix: str,

@@ -70,7 +70,7 @@ _LAZY = {**dict.fromkeys(("FaceView", "Poser", "pose_at", "output_size", "draw_m
          **dict.fromkeys(("Box", "box_of", "move_mask_box", "drag_mask", "mask_folds", "expression_from_vertices",
                           "parse_points"),
                          "imagetalk.editing"),
-         "load_talk_mask": "imagetalk.face.mask"}
+         "load_talk_mask": "imagetalk.face.mask", "check_video_output": "imagetalk.media.formats"}
 __all__ += sorted(_LAZY)
 _SENTENCE_ENDS = "。！？!?.…\n"
 _VIDEO_SCAN_S = 10.0
@@ -144,11 +144,11 @@ class Video:
         return offsets(self, self.view)
 
     def save(self, path: str | os.PathLike[str], progress: bool = False) -> Path:
-        """Write an MP4 with H.264 video and AAC audio (atomically)."""
-        from imagetalk.media.video import write_mp4
+        """Write it (atomically) as the name says: .mp4 .mov .mkv .webm .gif, or ``frames/`` (PNGs and a WAV)."""
+        from imagetalk.media.video import write_video
 
-        return write_mp4(path, self.frames(), self.n_frames, self.fps, self.speech.audio,
-                         self.speech.sample_rate, progress=progress)
+        return write_video(path, self.frames(), self.n_frames, self.fps, self.speech.audio,
+                           self.speech.sample_rate, progress=progress)
 
 
 def read_face(path: str | os.PathLike[str], frame_time_s: float | None = None) -> tuple[np.ndarray, str]:

@@ -1,8 +1,10 @@
-"""Writing the talking face as an MP4 file (H.264 video, AAC audio).
+"""Writing the talking face as a video: MP4, MOV, MKV, WebM, GIF or a folder of PNG frames and a WAV.
 
-The file is written under a temporary name beside the target and renamed
-only when complete, so a crash, Ctrl-C or full disk never leaves a broken
-file under the user's name.
+The format is chosen by the output's name (:mod:`imagetalk.media.formats`).
+Every one is written under a temporary name beside the target and renamed only
+when complete, so a crash, Ctrl-C or full disk never leaves a broken file under
+the user's name; every one is encoded on a second thread while the frames are
+rendered, with a few frames in memory at most.
 """
 
 from __future__ import annotations
@@ -16,14 +18,16 @@ from pathlib import Path
 from queue import Full, Queue
 
 import av
+import av.filter
 import numpy as np
 from tqdm import tqdm
 
-from imagetalk.files import atomic_path, release_pages
+from imagetalk.files import atomic_folder, atomic_path, release_pages
+from imagetalk.media.formats import FOLDER, FORMATS, Format, Output, check_video_output
 
-__all__ = ["frame_count", "write_mp4"]
+__all__ = ["frame_count", "write_mp4", "write_video"]
 
-_AAC_FRAME = 1024  # samples per AAC frame
+_AAC_FRAME = 1024  # samples per sound chunk handed to the encoder (an AAC frame; PyAV re-frames for others)
 _QUEUE_FRAMES = 8  # frames waiting for the encoder: enough to overlap, few enough to stay small
 _QUEUE_BYTES = 24 * 1024 * 1024  # ... and at most about this much of them
 
@@ -33,21 +37,26 @@ def frame_count(duration_s: float, fps: int) -> int:
     return max(1, math.ceil(duration_s * fps - 1e-9))
 
 
-def write_mp4(path: str | os.PathLike[str], frames: Iterable[np.ndarray], n_frames: int, fps: int,
-              audio: np.ndarray, sample_rate: int, progress: bool = False) -> Path:
-    """Encode frames and audio into an MP4 file, atomically.
+def write_video(path: str | os.PathLike[str], frames: Iterable[np.ndarray], n_frames: int, fps: int,
+                audio: np.ndarray, sample_rate: int, progress: bool = False) -> Path:
+    """Encode frames and audio, atomically, in the format the name chooses.
+
+    ``.mp4``, ``.mov``, ``.mkv``, ``.webm``, ``.gif`` (no sound), or a name
+    ending in ``/`` for a folder of PNG frames and ``speech.wav``; no
+    extension writes an MP4 with ``.mp4`` added (see
+    :data:`imagetalk.media.formats.FORMATS`).
 
     Parameters
     ----------
     path : path-like
-        The output file; its folder must exist.
+        The output; its folder must exist.
     frames : iterable of (H, W, 3) uint8 arrays
         RGB frames with even width and height, exactly ``n_frames`` of them.
     n_frames : int
         Number of frames, used for the progress bar and to pad the audio so
         both streams last ``n_frames / fps`` seconds.
     fps : int
-        Frames per second.
+        Frames per second (a GIF keeps at most 25 of them).
     audio : (N,) float32 array
         Mono samples in [-1, 1].
     sample_rate : int
@@ -58,36 +67,54 @@ def write_mp4(path: str | os.PathLike[str], frames: Iterable[np.ndarray], n_fram
     Returns
     -------
     Path
-        The written file.
+        What was written (the folder, for frames).
 
     Raises
     ------
+    SettingsError
+        For a name no format has (before anything is rendered).
     OutputError
         If the folder is missing or not writable.
     """
-    with atomic_path(path) as temp:
-        _encode(temp, frames, n_frames, fps, audio, sample_rate, progress)
-    return Path(path)
+    return _write(check_video_output(path), frames, n_frames, fps, audio, sample_rate, progress)
 
 
-def _encode(path: Path, frames: Iterable[np.ndarray], n_frames: int, fps: int, audio: np.ndarray,
-            sample_rate: int, progress: bool) -> None:
-    """Render (the caller's iterator) on this thread while a second thread encodes and muxes.
+def write_mp4(path: str | os.PathLike[str], frames: Iterable[np.ndarray], n_frames: int, fps: int,
+              audio: np.ndarray, sample_rate: int, progress: bool = False) -> Path:
+    """:func:`write_video` as an MP4 (H.264 video, AAC audio) whatever the name."""
+    return _write(Output(Path(path), FORMATS[".mp4"]), frames, n_frames, fps, audio, sample_rate, progress)
 
-    A bounded queue keeps at most a few frames in memory, so a long job streams
-    instead of piling up; libx264 releases the GIL, so the two overlap. The
-    sound is encoded alongside the frames (see :class:`_Sound`), so neither
-    its packets nor, for a track mapped from a file, its samples pile up.
-    """
-    total_samples = round(n_frames * sample_rate / fps)
+
+def _write(output: Output, frames: Iterable[np.ndarray], n_frames: int, fps: int, audio: np.ndarray,
+           sample_rate: int, progress: bool) -> Path:
     # No padded copy of the whole track: chunks are cut from it, and silence fills out the last ones.
     samples = np.asarray(audio, dtype=np.float32)
+    total_samples = round(n_frames * sample_rate / fps)
+    if output.format is FOLDER:
+        from imagetalk.media.frames import FolderSink
+
+        with atomic_folder(output.path) as temp:
+            _encode(FolderSink(temp, fps, samples, total_samples, sample_rate), frames, n_frames, progress)
+    else:
+        with atomic_path(output.path) as temp:
+            sink = _ContainerSink(temp, output.format, fps, n_frames, samples, total_samples, sample_rate)
+            _encode(sink, frames, n_frames, progress)
+    return output.path
+
+
+def _encode(sink, frames: Iterable[np.ndarray], n_frames: int, progress: bool) -> None:
+    """Render (the caller's iterator) on this thread while a second thread encodes (``sink.add``).
+
+    A bounded queue keeps at most a few frames in memory, so a long job streams
+    instead of piling up; the encoders (libx264, libvpx, zlib) release the GIL,
+    so the two overlap. The sound is encoded alongside the frames (see
+    :class:`_Sound`), so neither its packets nor, for a track mapped from a
+    file, its samples pile up.
+    """
     queue: Queue[np.ndarray | None] = Queue(maxsize=_QUEUE_FRAMES)  # re-bounded by bytes at the first frame
     failure: list[BaseException] = []
-    with av.open(str(path), mode="w", format="mp4") as container:
-        sound = _Sound(container, samples, total_samples, sample_rate)
-        encoder = threading.Thread(target=_encode_video, args=(container, queue, fps, n_frames, sound, failure),
-                                   daemon=True)
+    with sink:
+        encoder = threading.Thread(target=_encode_video, args=(sink, queue, n_frames, failure), daemon=True)
         bar = tqdm(total=n_frames, unit="frame", desc="rendering", disable=not progress, leave=False)
         written = 0
         try:
@@ -116,10 +143,10 @@ def _encode(path: Path, frames: Iterable[np.ndarray], n_frames: int, fps: int, a
 
 
 class _Sound:
-    """The AAC stream, encoded and muxed a little at a time, in step with the video.
+    """The sound stream (AAC, Opus ...), encoded and muxed a little at a time, in step with the video.
 
     Exactly ``total`` samples are encoded: the track, cut or padded with
-    silence to the video's length, in frames of 1024 samples from sample 0, so
+    silence to the video's length, in chunks of 1024 samples from sample 0, so
     the packets are the same however the work is spread over time. Muxing them
     as the video goes keeps the file interleaved and no packet list in memory;
     reading the track in order and releasing what has been read keeps a track
@@ -129,8 +156,10 @@ class _Sound:
 
     _RELEASE = 64 * _AAC_FRAME  # give back read pages about every 256 kB of samples
 
-    def __init__(self, container, samples: np.ndarray, total: int, sample_rate: int) -> None:
-        self._stream = container.add_stream("aac", rate=sample_rate, layout="mono")
+    def __init__(self, container, codec: str, samples: np.ndarray, total: int, sample_rate: int,
+                 file_rate: int | None) -> None:
+        # PyAV converts to the encoder's sample format, rate and frame size (one resampler per stream).
+        self._stream = container.add_stream(codec, rate=file_rate or sample_rate, layout="mono")
         self._container = container
         self._samples = samples
         self._total = total
@@ -139,7 +168,7 @@ class _Sound:
         self._released = 0
 
     def encode_until(self, stop: int) -> None:
-        """Encode and mux every whole AAC frame of samples before ``stop`` (everything left at ``total``)."""
+        """Encode and mux every whole chunk of samples before ``stop`` (everything left at ``total``)."""
         stop = min(stop, self._total)
         while self._next < stop and (self._next + _AAC_FRAME <= stop or stop == self._total):
             start = self._next
@@ -178,32 +207,138 @@ def _finish(queue: Queue, encoder: threading.Thread) -> None:
     encoder.join()
 
 
-def _encode_video(container, queue: Queue, fps: int, n_frames: int, sound: _Sound,
-                  failure: list[BaseException]) -> None:
-    video = None
+def _encode_video(sink, queue: Queue, n_frames: int, failure: list[BaseException]) -> None:
     try:
         index = 0
         while (rgb := queue.get()) is not None:
-            if video is None:
-                height, width = rgb.shape[:2]
-                video = container.add_stream("libx264", rate=Fraction(fps, 1))
-                video.width, video.height = width, height
-                video.pix_fmt = "yuv420p"
-                video.options = {"crf": "18", "preset": "veryfast"}
-                video.codec_context.time_base = Fraction(1, fps)
-            frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
-            frame.pts = index
-            frame.time_base = Fraction(1, fps)
-            container.mux(video.encode(frame))
+            sink.add(index, rgb)
             index += 1
-            # The sound up to the end of this frame (muxed only once both streams exist: the header lists both).
-            sound.encode_until(index * sound.sample_rate // fps)
-        if video is not None:
-            container.mux(video.encode(None))
-        if index == n_frames:  # not after an interruption: the file is thrown away, so skip the rest of the sound
-            sound.finish()
+        sink.finish(complete=index == n_frames)
     except BaseException as error:  # handed to the rendering thread, which re-raises it
         failure.append(error)
         # Drain so the producer is never left blocked on a full queue.
         while queue.get() is not None:
             pass
+
+
+class _ContainerSink:
+    """One file through FFmpeg: the video stream made at the first frame (its size), the sound in step.
+
+    A format with ``max_fps`` below the video's keeps evenly spaced frames; a
+    GIF's frames go through :class:`_Palette` first.
+    """
+
+    def __init__(self, path: Path, fmt: Format, fps: int, n_frames: int, samples: np.ndarray, total_samples: int,
+                 sample_rate: int) -> None:
+        self._format = fmt
+        self._fps = fps
+        self._out_fps = min(fps, fmt.max_fps or fps)
+        self._n_out = frame_count(n_frames / fps, self._out_fps)
+        self._container = av.open(str(path), mode="w", format=fmt.container)
+        self._sound = None
+        if fmt.audio_codec:
+            self._sound = _Sound(self._container, fmt.audio_codec, samples, total_samples, sample_rate,
+                                 fmt.audio_rate)
+        self._video = None
+        self._palette: _Palette | None = None
+        self._written = 0  # frames in the file
+
+    def __enter__(self) -> _ContainerSink:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self._container.close()
+
+    def _open(self, rgb: np.ndarray) -> None:
+        height, width = rgb.shape[:2]
+        video = self._container.add_stream(self._format.video_codec, rate=Fraction(self._out_fps, 1))
+        video.width, video.height = width, height
+        video.pix_fmt = self._format.pix_fmt
+        video.options = dict(self._format.options)
+        video.codec_context.time_base = Fraction(1, self._out_fps)
+        self._video = video
+        if self._format.pix_fmt == "pal8":
+            self._palette = _Palette(rgb, self._out_fps)
+
+    def add(self, index: int, rgb: np.ndarray) -> None:
+        """Encode frame ``index`` (0-based, at the video's rate) and the sound up to its end."""
+        if self._video is None:
+            self._open(rgb)
+        # The frames kept at a lower rate: the one showing at each output frame's start.
+        if self._written < self._n_out and index == self._written * self._fps // self._out_fps:
+            frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
+            frame.pts = self._written
+            frame.time_base = Fraction(1, self._out_fps)
+            for out in self._palette.apply(frame) if self._palette else (frame,):
+                self._container.mux(self._video.encode(out))
+            self._written += 1
+        if self._sound is not None:
+            # The sound up to the end of this frame (muxed only once both streams exist: the header lists both).
+            self._sound.encode_until((index + 1) * self._sound.sample_rate // self._fps)
+
+    def finish(self, complete: bool) -> None:
+        """Flush the encoders; after an interruption skip the rest of the sound (the file is thrown away)."""
+        if self._video is not None:
+            for out in self._palette.flush() if self._palette else ():
+                self._container.mux(self._video.encode(out))
+            self._container.mux(self._video.encode(None))
+        if complete and self._sound is not None:
+            self._sound.finish()
+
+
+class _Palette:
+    """A GIF's 256 colours, made once from the first frame, and each frame mapped onto them.
+
+    One palette for the whole clip keeps the still parts of the face identical
+    from frame to frame (no shimmer, and the GIF encoder stores only the changed
+    rectangle); the ordered (Bayer) dither is local, so a moving mouth does not
+    stir the pixels around it as error diffusion would.
+    """
+
+    def __init__(self, first: np.ndarray, fps: int) -> None:
+        height, width = first.shape[:2]
+        time_base = Fraction(1, fps)
+        make = av.filter.Graph()
+        source = make.add_buffer(width=width, height=height, format="rgb24", time_base=time_base)
+        generate = make.add("palettegen", "max_colors=256:stats_mode=full")
+        out = make.add("buffersink")
+        source.link_to(generate)
+        generate.link_to(out)
+        make.configure()
+        frame = av.VideoFrame.from_ndarray(first, format="rgb24")
+        frame.pts, frame.time_base = 0, time_base
+        make.push(frame)
+        make.push(None)
+        palette = _pull(make)[0]
+        self._graph = av.filter.Graph()
+        self._source = self._graph.add_buffer(width=width, height=height, format="rgb24", time_base=time_base)
+        colours = self._graph.add_buffer(width=palette.width, height=palette.height, format=palette.format.name,
+                                         time_base=time_base)
+        use = self._graph.add("paletteuse", "dither=bayer:bayer_scale=3:diff_mode=rectangle")
+        sink = self._graph.add("buffersink")
+        self._source.link_to(use, 0, 0)
+        colours.link_to(use, 0, 1)
+        use.link_to(sink)
+        self._graph.configure()
+        palette.pts, palette.time_base = 0, time_base
+        colours.push(palette)
+        colours.push(None)  # the filter keeps using the last palette it was given
+
+    def apply(self, frame: av.VideoFrame) -> list[av.VideoFrame]:
+        """The frame in the palette's colours (``pal8``)."""
+        self._source.push(frame)
+        return _pull(self._graph)
+
+    def flush(self) -> list[av.VideoFrame]:
+        """The frames the filter still holds."""
+        self._source.push(None)
+        return _pull(self._graph)
+
+
+def _pull(graph) -> list[av.VideoFrame]:
+    frames = []
+    while True:
+        try:
+            frames.append(graph.pull())
+        except (av.BlockingIOError, av.EOFError):
+            return frames
