@@ -259,6 +259,7 @@ def _video_output(path: str, *inputs: str | None) -> str:
     """The video's path, its format chosen (and checked) by the name, before any work; say what the name implies."""
     from imagetalk import pipeline
 
+    _check_output(path, *inputs, check=lambda _target: None)  # the input named as the output: say that first
     output = pipeline.check_video_output(path)
     _check_output(str(output.path), *inputs, check=lambda _target: None)
     if output.suffix_added:
