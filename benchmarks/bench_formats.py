@@ -43,6 +43,9 @@ def rendered_frames(size: int) -> tuple[list[np.ndarray], np.ndarray, int]:
     face = pipeline.fit_face(data.astronaut(), "astronaut")
     video = pipeline.say(face, _TEXT, pipeline.Settings(voice="espeak", size=size, fps=_FPS))
     frames = list(itertools.islice(video.frames(), 60))
+    started = time.perf_counter()  # again, warm (numba compiled, the view built): what a long job sees
+    frames = list(itertools.islice(video.frames(), 60))
+    print(f"rendering (pose + render) for comparison: {len(frames) / (time.perf_counter() - started):.0f} frames/s")
     return frames, np.array(video.speech.audio, np.float32), video.speech.sample_rate
 
 
