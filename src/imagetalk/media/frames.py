@@ -30,7 +30,7 @@ class FolderSink:
     behind the reader, so memory does not grow with its length.
     """
 
-    def __init__(self, folder: Path, fps: int, samples: np.ndarray, total_samples: int, sample_rate: int) -> None:
+    def __init__(self, folder: Path, samples: np.ndarray, total_samples: int, sample_rate: int) -> None:
         self._folder = folder
         self._samples = samples
         self._total = total_samples

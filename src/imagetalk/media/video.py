@@ -94,7 +94,7 @@ def _write(output: Output, frames: Iterable[np.ndarray], n_frames: int, fps: int
         from imagetalk.media.frames import FolderSink
 
         with atomic_folder(output.path) as temp:
-            _encode(FolderSink(temp, fps, samples, total_samples, sample_rate), frames, n_frames, progress)
+            _encode(FolderSink(temp, samples, total_samples, sample_rate), frames, n_frames, progress)
     else:
         with atomic_path(output.path) as temp:
             sink = _ContainerSink(temp, output.format, fps, n_frames, samples, total_samples, sample_rate)
