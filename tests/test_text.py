@@ -149,7 +149,7 @@ def test_pause_lengths(text, expected):
 
 def test_pauses_merge_keep_longest():
     assert pauses("真的嗎？！\n\n好，。好") == [("？！\n\n", 0.5), ("，。", 0.45)]
-    assert pauses("好，abc 😀 。好") == [("，。", 0.45)]
+    assert pauses("好，「」 😀 。好") == [("，。", 0.45)]
     assert pauses("好，」「好") == [("，", 0.25)]
 
 
@@ -157,12 +157,12 @@ def test_no_leading_or_trailing_pause_and_quotes_ignored():
     items = to_items("。，「你好」《書》（括號）(x)“引”『號』！？")
     assert isinstance(items[0], Syllable) and isinstance(items[-1], Syllable)
     assert not any(isinstance(it, Pause) for it in items)
-    assert "".join(it.text for it in items) == "你好書括號引號"
+    assert "".join(it.text for it in items) == "你好書括號x引號"  # x is spelled (ai2 ke4 si5)
 
 
-def test_latin_and_emoji_skipped_but_collected():
-    assert readings("我😀愛abc你") == ["wo3", "ai4", "ni3"]
-    assert skipped_characters("我😀愛abc你") == ("😀", "a", "b", "c")
+def test_emoji_skipped_but_collected_latin_spoken():
+    assert readings("我😀愛abc你") == ["wo3", "ai4", "ei1", "bi4", "xi1", "ni3"]
+    assert skipped_characters("我😀愛abc你") == ("😀",)
     assert readings("我愛ABC") == ["wo3", "ai4", "ei1", "bi4", "xi1"]
 
 
@@ -172,7 +172,7 @@ def test_empty_text(text):
         to_items(text)
 
 
-@pytest.mark.parametrize("text", ["，。！？……", "hello world", "😀😀", "「」", "\U00020002"])
+@pytest.mark.parametrize("text", ["，。！？……", "#@", "😀😀", "「」", "\U00020002"])
 def test_nothing_speakable(text):
     with pytest.raises(TextInputError, match="nothing speakable"):
         to_items(text)
@@ -209,9 +209,10 @@ def test_numbers_in_text():
 
 
 def test_full_width_nfkc():
-    assert [s.text for s in syllables("ab１２")] == ["十", "二"]
+    assert [s.text for s in syllables("ab１２")] == ["a", "b", "十", "二"]
     assert [s.pinyin for s in syllables("ＡＢ")] == ["ei1", "bi4"]
-    assert skipped_characters("ａｂ１２") == ("ａ", "ｂ")
+    assert skipped_characters("ａｂ１２") == ()
+    assert [s.text for s in syllables("ａｂ")] == ["ａ", "ｂ"]  # shown as typed, read as a b
     assert readings("３．５") == ["san1", "dian3", "wu3"]
     assert pauses("你！好？") == [("！", 0.5)]
 

@@ -24,6 +24,15 @@ _LIANG_MEASURES = set(
 _ORDINAL_AFTER = set("月號号日樓楼期屆届")
 
 _NUM = r"[0-9]{1,3}(?:,[0-9]{3})+(?:\.[0-9]+)?|[0-9]+(?:\.[0-9]+)?"
+#: Units after a number, Taiwan's names (公尺, 公分, 公釐: the script the numbers are written in).
+_UNITS = {
+    "km/h": "公里每小時", "m/s": "公尺每秒", "km": "公里", "KM": "公里", "cm": "公分", "mm": "公釐",
+    "kg": "公斤", "KG": "公斤", "mg": "毫克", "ml": "毫升", "mL": "毫升", "m": "公尺", "g": "公克",
+}  # fmt: skip
+_OPERATORS = {"+": "加", "-": "減", "×": "乘", "*": "乘", "÷": "除以", "=": "等於"}
+# A sum with at least one of + × ÷ = (5-3=2, 1+1, 3×4): a lone 3-5 is a range, -5 a negative.
+_ARITH = (rf"(?:{_NUM})(?:\s*[-+×*÷]\s*(?:{_NUM}))*\s*[+×*÷=]\s*(?:{_NUM})"
+          rf"(?:\s*[-+×*÷=]\s*(?:{_NUM}))*")
 _PATTERNS = [
     ("date", r"([0-9]{4})\s*[年/\-.]\s*([0-9]{1,2})\s*[月/\-.]\s*([0-9]{1,2})\s*([日號号])?"),
     ("monthday", r"([0-9]{1,2})月([0-9]{1,2})([日號号])"),
@@ -33,7 +42,11 @@ _PATTERNS = [
         r"\+?(?:[0-9]{1,3}[ \-])?\(?0[0-9]{1,3}\)?[ \-]?[0-9]{3,4}[ \-][0-9]{3,4}|09[0-9]{2}-?[0-9]{3}-?[0-9]{3}",
     ),
     ("money", r"(NT\$|NTD ?|US\$|USD ?|HK\$|RMB ?|CNY ?|\$|¥|€|£)\s*(" + _NUM + r")"),
-    ("percent", r"(" + _NUM + r")\s*%"),
+    ("temp", r"(-)?(" + _NUM + r")(?:\s*[~〜]\s*(-)?(" + _NUM + r"))?\s*°\s*([CF](?![A-Za-z]))?"),
+    ("measure", r"(" + _NUM + r")(?:\s*[~〜\-]\s*(" + _NUM + r"))?\s*(" + "|".join(_UNITS) + r")(?![A-Za-z])"),
+    ("arith", _ARITH),
+    ("range", r"(" + _NUM + r")(?:\s*[~〜]\s*|-)(" + _NUM + r")"),
+    ("percent", r"(" + _NUM + r")\s*([%‰])"),
     ("number", r"(-)?(" + _NUM + r")"),
 ]
 _SCAN_RE = re.compile("|".join(f"(?P<{name}>{pat})" for name, pat in _PATTERNS))
@@ -187,9 +200,11 @@ def _convert(kind: str, text: str, next_char: str, prev_char: str) -> list[tuple
         sign, amount = m.groups()
         before, unit = _CURRENCY[sign.strip()]
         return [(c, "n") for c in before] + _read_number(amount, "元") + [(c, "n") for c in unit]
-    if kind == "percent":
-        return _read_number(m.group(1) + "%", next_char)
+    if kind in _QUANTITIES:
+        return _QUANTITIES[kind](m, next_char)
     sign, amount = m.groups()
+    if len(amount) >= 3 and amount.isdigit() and prev_char.isascii() and prev_char.isalpha():
+        return [(c, "d") for c in _read_digits(amount)]  # a model number: A380, RTX4090
     out = _read_number(amount, next_char)
     if prev_char == "第":
         out = [(c, "o") for c, _ in _read_number(amount, "")]
@@ -197,8 +212,58 @@ def _convert(kind: str, text: str, next_char: str, prev_char: str) -> list[tuple
     elif next_char in _ORDINAL_AFTER:
         out = [(c, "o") for c, _ in out]
     if sign and not (prev_char.isalnum() and prev_char.isascii()):
-        out = [("負", "n")] + out
+        out = _chars("零下" if next_char == "度" else "負") + out  # -5度: below zero
     return out
+
+
+def _chars(text: str) -> list[tuple[str, str]]:
+    return [(c, "n") for c in text]
+
+
+def _percent(m: re.Match, next_char: str) -> list[tuple[str, str]]:
+    if m.group(2) == "‰":
+        return _chars("千分之") + _read_number(m.group(1), "")
+    return _read_number(m.group(1) + "%", next_char)
+
+
+def _temperature(m: re.Match, next_char: str) -> list[tuple[str, str]]:
+    """-5.5°C -> 攝氏零下五點五度, 20~25°C -> 攝氏二十到二十五度, 30° -> 三十度."""
+    sign, amount, sign2, amount2, scale = m.groups()
+    out = _chars({"C": "攝氏", "F": "華氏"}.get(scale or "", ""))
+    out += _chars("零下" if sign else "") + _read_number(amount, "")
+    if amount2:
+        out += _chars("到" + ("零下" if sign2 else "")) + _read_number(amount2, "")
+    return out + _chars("度")
+
+
+def _measure(m: re.Match, next_char: str) -> list[tuple[str, str]]:
+    """3~5km -> 三到五公里, 2kg -> 兩公斤."""
+    amount, amount2, unit = m.groups()
+    reading = _UNITS[unit]
+    out = _read_number(amount, reading[0])
+    if amount2:
+        out += _chars("到") + _read_number(amount2, reading[0])
+    return out + _chars(reading)
+
+
+def _range(m: re.Match, next_char: str) -> list[tuple[str, str]]:
+    """3~5 and 3-5 -> 三到五 (2~3個 -> 兩到三個)."""
+    return _read_number(m.group(1), next_char) + _chars("到") + _read_number(m.group(2), next_char)
+
+
+def _arith(m: re.Match, next_char: str) -> list[tuple[str, str]]:
+    """5-3=2 -> 五減三等於二, 3×4 -> 三乘四."""
+    out: list[tuple[str, str]] = []
+    for part in re.finditer(rf"{_NUM}|[-+×*÷=]", m.group(0)):
+        text = part.group(0)
+        if text in _OPERATORS:
+            out += _chars(_OPERATORS[text])
+        else:  # 1+1: a lone 一 keeps tone 1, as in a digit string
+            out += [(c, "d" if c == "一" else k) for c, k in _read_number(text, "")]
+    return out
+
+
+_QUANTITIES = {"percent": _percent, "temp": _temperature, "measure": _measure, "range": _range, "arith": _arith}
 
 
 def spell_numbers(flat: str) -> list[tuple[int, int, list[tuple[str, str]]]]:

@@ -2,12 +2,11 @@
 
 Steps: decode bytes; fold full-width and compatibility forms (NFKC, per character
 so the original characters stay for display); read numbers, dates, times, money
-and phone numbers as Chinese characters; convert each run of Han characters to
-Simplified with OpenCC ``tw2s`` one character for one character; choose each
-character's reading (:mod:`imagetalk.text.polyphone`, restricted to the readings of
-the original character); cut words as jieba does (:mod:`imagetalk.text.words`); join
-r-suffixes (玩兒 -> wanr2); spell acronyms letter by letter; apply tone sandhi per clause
-(:mod:`imagetalk.text.sandhi`); turn punctuation into pauses.
+, phone numbers and units as Chinese characters; convert each Han run to Simplified
+with OpenCC ``tw2s`` one character for one character; choose each character's reading
+(:mod:`imagetalk.text.polyphone`, restricted to the original character's); cut words
+(:mod:`imagetalk.text.words`); join r-suffixes (玩兒 -> wanr2); read English words and
+acronyms (:mod:`imagetalk.text.english`); tone sandhi per clause; punctuation to pauses.
 """
 
 from __future__ import annotations
@@ -21,9 +20,10 @@ from dataclasses import dataclass
 
 from imagetalk.errors import TextInputError
 from imagetalk.text.decode import decode_text
+from imagetalk.text.english import WORD_JOINERS, read_word
 from imagetalk.text.normalize import spell_numbers
 from imagetalk.text.polyphone import prefetch, read_run
-from imagetalk.text.readings import LETTER_READINGS, syllable_parts
+from imagetalk.text.readings import syllable_parts
 from imagetalk.text.sandhi import apply_sandhi
 from imagetalk.text.words import cut as cut_words
 from imagetalk.types import Item, Pause, Syllable
@@ -64,7 +64,6 @@ _LINE_BREAKS = "\r\n\v\f\x1c\x1d\x1e\x85\u2028\u2029"
 _HAN_RE = re.compile(
     "[\u3007\u3400-\u4dbf\u4e00-\u9fff\uf900-\ufaff\U00020000-\U0002fa1f\U00030000-\U0003134f]"
 )
-_LATIN_RE = re.compile("[A-Za-z]")
 
 # 兒化: the 儿 after these characters is an r-suffix, one syllable with the one before
 # (哪兒 nar3, 玩兒 wanr2); elsewhere 儿 is its own syllable (女兒 nv3 er2, 兒子 er2 zi5).
@@ -245,19 +244,31 @@ def _han_records(run: list[_Token], word_base: int, use_g2pm: bool, unknown: lis
     return recs
 
 
-def _letter_records(run: list[_Token], word: int) -> list[_Rec]:
-    word_text = "".join(t.shown or t.char for t in run)
+def _latin_records(run: list[_Token], word: int, spelled: list[str]) -> list[_Rec]:
+    """An English word or acronym as loanword syllables or letters (:mod:`imagetalk.text.english`)."""
+    word_text = "".join(t.shown for t in run)
+    pieces, unknown = read_word("".join(t.char for t in run))
+    if unknown:
+        spelled.append(word_text)
     recs = []
-    for tok in run:
-        for k, reading in enumerate(LETTER_READINGS[tok.char.upper()]):
-            recs.append(_Rec(tok.shown if k == 0 else "", tok.char.upper(), reading, word, word_text, "", tok.source))
+    for start, end, readings in pieces:
+        shown = "".join(t.shown for t in run[start:end])
+        for k, reading in enumerate(readings):
+            recs.append(_Rec(shown if k == 0 else "", run[start].char, reading, word, word_text, "", run[start].source))
     return recs
 
 
-def _spellable(run: list[_Token]) -> bool:
-    """Acronyms (AI, USB, NT) are spelled; other Latin words are skipped."""
-    letters = "".join(t.char for t in run)
-    return letters.isupper() and len(letters) <= 8
+def _is_latin(c: str) -> bool:
+    return c.isascii() and c.isalpha()
+
+
+def _latin_end(tokens: list[_Token], i: int) -> int:
+    """End of the Latin word at ``tokens[i]``: letters, joined by - or ' before a letter (Wi-Fi)."""
+    j = i + 1
+    while j < len(tokens) and (_is_latin(tokens[j].char) or (tokens[j].char in WORD_JOINERS and j + 1 < len(tokens)
+                                                           and _is_latin(tokens[j + 1].char))):
+        j += 1
+    return j
 
 
 #: Texts are read in chunks of about this many characters, cut only after a sentence end
@@ -297,7 +308,7 @@ def _han_runs(tokens: list[_Token]) -> Iterator[str]:
 def _clauses(tokens: list[_Token], state: dict, use_g2pm: bool, skipped: list[str], unknown: list[str]):
     """Pass 1 over one chunk: clauses of syllable records, separated by pauses."""
     parts: list[list[_Rec] | Pause] = [[]]
-    word = state["word"]
+    word, spelled = state["word"], state["spelled"]
     n = len(tokens)
     if use_g2pm:
         prefetch((_simplified(run), run) for run in _han_runs(tokens))  # one model batch per chunk
@@ -315,17 +326,11 @@ def _clauses(tokens: list[_Token], state: dict, use_g2pm: bool, skipped: list[st
             word = (recs[-1].word if recs else word) + 1
             i = j
             continue
-        if tok.char.isascii() and _LATIN_RE.match(tok.char):
-            j = i
-            while j < n and tokens[j].char.isascii() and _LATIN_RE.match(tokens[j].char):
-                j += 1
-            run = tokens[i:j]
-            if _spellable(run):
-                assert isinstance(clause, list)
-                clause.extend(_letter_records(run, word))
-                word += 1
-            else:
-                skipped.extend(t.shown for t in run if t.shown)
+        if _is_latin(tok.char):
+            j = _latin_end(tokens, i)
+            assert isinstance(clause, list)
+            clause.extend(_latin_records(tokens[i:j], word, spelled))
+            word += 1
             i = j
             continue
         pause = _pause_value(tokens, i)
@@ -369,7 +374,7 @@ def _generate(
     unknown: list[str] = []
     any_items = False
     pending: list[Pause] = []
-    state = {"word": 0}
+    state: dict = {"word": 0, "spelled": []}
     for offset, piece in _chunks(normalized):
         parts = _clauses(_spell_numbers(_fold(piece, offset)), state, use_g2pm, skipped, unknown)
         # Pass 2: sandhi per clause; neighbouring pauses merge (longest wins).
@@ -390,6 +395,9 @@ def _generate(
                 yield syl, rec.source
             any_items = True
         del parts
+    if state["spelled"]:
+        words = ", ".join(repr(w) for w in dict.fromkeys(state["spelled"]))
+        _log.warning("spelled %s letter by letter; add a reading to text/data/loanwords.tsv", words)
     if unknown:
         _log.warning("no reading known for %s; skipped", " ".join(dict.fromkeys(unknown)))
         skipped.extend(unknown)
@@ -407,12 +415,12 @@ def to_items(text: str | bytes, *, encoding: str | None = None, g2pm: bool = Tru
     before it: 玩兒 is one syllable ``wanr2``). Traditional text stays Traditional in
     ``text``; readings are looked up on Simplified and restricted to the original
     character's. ``pinyin`` is the dictionary reading, ``spoken`` the reading after
-    tone sandhi, which voice and lips follow. Numbers, dates, times, money and
-    phone numbers are read in Chinese; capital-letter acronyms are spelled
-    (``AI`` -> ei1 ai4). Punctuation gives a :class:`Pause`: ，、,;；：: 0.25 s,
-    。. 0.45 s, ？！?! 0.5 s, …… / ... 0.6 s, a line break 0.5 s; neighbouring pauses
-    merge (longest wins, texts joined), leading and trailing pauses are dropped.
-    Quotes, brackets, emoji and lower-case Latin words are skipped.
+    tone sandhi, which voice and lips follow. Numbers, dates, times, money, phone
+    numbers and units are read in Chinese; English words as loanwords (``iPhone`` ->
+    ai4 feng1), acronyms and unknown words letter by letter (``AI`` -> ei1 ai4).
+    Punctuation gives a :class:`Pause`: ，、,;；：: 0.25 s, 。. 0.45 s, ？！?! 0.5 s,
+    …… / ... 0.6 s, a line break 0.5 s; neighbouring pauses merge (longest wins, texts
+    joined), leading and trailing pauses are dropped. Quotes, brackets, emoji skipped.
 
     Parameters
     ----------
@@ -437,7 +445,7 @@ def to_items(text: str | bytes, *, encoding: str | None = None, g2pm: bool = Tru
 
 
 def skipped_characters(text: str | bytes, *, encoding: str | None = None) -> tuple[str, ...]:
-    """The characters :func:`to_items` skips (lower-case Latin words, emoji, unknown Han ...)."""
+    """The characters :func:`to_items` skips (emoji, symbols, unknown Han ...)."""
     _, skipped = _analyze(text, encoding)
     return tuple(skipped)
 
