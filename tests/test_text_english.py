@@ -177,3 +177,13 @@ def test_say_speaks_the_english_words(tmp_path, astronaut_png, capsys):
     n_extra = sum(isinstance(i, Syllable) for i in to_items("iPhoneOK"))
     assert n_extra == 4
     assert with_words > without + 0.1 * n_extra, (without, with_words)
+
+
+def test_every_reading_can_be_voiced():
+    """Every syllable of the table is one the neural voice and the syllable pool can say."""
+    from imagetalk.speech.pinyin import baker_phones, toned_syllables
+
+    pool = set(toned_syllables())
+    for word, readings in loanwords().items():
+        for reading in readings:
+            assert baker_phones(reading) and reading in pool, (word, reading)

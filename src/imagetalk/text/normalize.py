@@ -1,4 +1,4 @@
-"""Arabic numbers, dates, times, money and phone numbers as speakable Chinese.
+"""Arabic numbers, dates, times, money, phone numbers, units and sums as speakable Chinese.
 
 The output is Chinese characters plus a *kind* for every character, which the
 tone-sandhi step needs: 一 in ``"d"`` (digit strings: years, phone numbers) and
