@@ -187,3 +187,11 @@ def test_every_reading_can_be_voiced():
     for word, readings in loanwords().items():
         for reading in readings:
             assert baker_phones(reading) and reading in pool, (word, reading)
+
+
+def test_long_latin_runs_are_quick():
+    import time
+
+    start = time.perf_counter()
+    assert len(read_word("ab" * 2000)[0]) == 4000 and len(read_word("Ab" * 2000)[0]) == 4000
+    assert time.perf_counter() - start < 2.0

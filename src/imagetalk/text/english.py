@@ -137,7 +137,7 @@ def _read(word: str, offset: int) -> tuple[list[Piece], bool]:
             return _read_parts(word, offset, parts)
     if word.isupper() or len(word) == 1:
         return _spell(word, offset), False
-    compound = _compound(lower)
+    compound = _compound(lower) if len(lower) <= 40 else None  # quadratic: words, not letter soup
     if compound and len(compound) > 1:
         return [(offset + a, offset + b, _folded()[lower[a:b]]) for a, b in compound], False
     return _spell(word, offset), True
@@ -163,7 +163,8 @@ def _camel_parts(word: str) -> list[tuple[int, int]]:
     merged = []
     i = 0
     while i < len(spans):
-        j = next((j for j in range(len(spans), i + 1, -1) if _lookup(word[spans[i][0] : spans[j - 1][1]])), i + 1)
+        last = min(len(spans), i + 4)  # table words have at most 4 camelCase parts
+        j = next((j for j in range(last, i + 1, -1) if _lookup(word[spans[i][0] : spans[j - 1][1]])), i + 1)
         merged.append((spans[i][0], spans[j - 1][1]))
         i = j
     return merged
