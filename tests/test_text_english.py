@@ -195,3 +195,11 @@ def test_long_latin_runs_are_quick():
     start = time.perf_counter()
     assert len(read_word("ab" * 2000)[0]) == 4000 and len(read_word("Ab" * 2000)[0]) == 4000
     assert time.perf_counter() - start < 2.0
+
+
+def test_a_text_starting_with_a_minus_and_a_digit_is_text_not_an_option(capsys):
+    from imagetalk.cli import main
+
+    assert main(["pinyin", "-5.5°C 很冷", "--json"]) == 0
+    spoken = [item["spoken"] for item in json.loads(capsys.readouterr().out) if "spoken" in item]
+    assert spoken[:4] == ["she4", "shi4", "ling2", "xia4"] and spoken[-2:] == ["hen2", "leng3"]

@@ -10,6 +10,7 @@ import argparse
 import dataclasses
 import json
 import os
+import re
 import sys
 import threading
 import time
@@ -58,6 +59,12 @@ def _box(text: str) -> tuple[float, float, float, float]:
 
 class _Parser(argparse.ArgumentParser):
     """argparse, but a mistake is one line like every other error, not the whole usage."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        # Text may start with a minus and a digit ("-5.5°C 很冷"); argparse would take it for an option, as it
+        # takes only plain negative numbers for values. No option of ours starts with a digit.
+        self._negative_number_matcher = re.compile(r"^-\d")
 
     def error(self, message: str) -> NoReturn:
         print(f"imagetalk: {message}; see '{self.prog} --help'", file=sys.stderr)
