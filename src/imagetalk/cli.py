@@ -243,7 +243,7 @@ def _settings(args: argparse.Namespace) -> Settings:
     return Settings(fps=args.fps, size=args.size, voice=args.voice, rate=args.rate,
                     timing=TimingRules(coarticulation=args.coarticulation),
                     life=LifeSettings(blink=not args.no_blink, head=args.head, jitter_px=args.jitter),
-                    emotions=parse_emotions(args.emotion), ease=args.ease)
+                    emotions=parse_emotions(args.emotion), ease=args.ease, frame=args.frame)
 
 
 def _check_output(path: str, *inputs: str | None) -> None:
@@ -282,8 +282,9 @@ def _run_say(args: argparse.Namespace, image_path: str, text: str | None, face_a
     pipeline.write_exports(video, args.timeline, args.visemes, args.params)
     elapsed = time.perf_counter() - started
     syllables = len(video.timeline.syllables)
+    (width, height), framing = video.view.size_px, pipeline.framing_of(video.face, video.view.crop_px)
     print(f"wrote {output}: {syllables} syllables, {video.speech.duration_s:.1f} s of speech, "
-          f"{video.n_frames} frames, in {elapsed:.1f} s", file=sys.stderr)
+          f"{video.n_frames} frames of {width}x{height} framed {framing}, in {elapsed:.1f} s", file=sys.stderr)
     return 0
 
 

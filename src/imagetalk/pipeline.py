@@ -66,7 +66,8 @@ __all__ = [
 ]
 
 #: Names loaded on first access, from the modules that need the face stage (OpenCV) and the renderer.
-_LAZY = {**dict.fromkeys(("FaceView", "Poser", "pose_at", "output_size", "draw_mask_overlay"), "imagetalk.view"),
+_LAZY = {**dict.fromkeys(("FaceView", "Poser", "pose_at", "output_size", "draw_mask_overlay", "framing_of"),
+                         "imagetalk.view"),
          **dict.fromkeys(("Box", "box_of", "move_mask_box", "drag_mask", "mask_folds", "expression_from_vertices",
                           "parse_points"),
                          "imagetalk.editing"),
@@ -118,7 +119,7 @@ class Video:
         """The face's view at this video's size, built once."""
         from imagetalk.view import FaceView
 
-        return FaceView.of(self.face, self.size, self.pool)
+        return FaceView.of(self.face, self.size, self.pool, self.timeline.crop_px)
 
     @property
     def n_frames(self) -> int:
@@ -402,8 +403,9 @@ def say(image: str | os.PathLike[str] | np.ndarray | Face, text: str, settings: 
 
 def video_of(face: Face, speech: Speech, timeline: Timeline, settings: Settings = Settings(),
              pool: ExpressionPool | None = None) -> Video:
-    """Put a face, its speech and its timeline together into a :class:`Video` at the settings' fps and size."""
-    return Video(face, speech, timeline, settings.fps, settings.size, pool)
+    """Put a face, its speech and its timeline into a :class:`Video` at the settings' fps, size and framing."""
+    from imagetalk.view import framed  # the timeline's own crop, unless the settings name a framing
+    return Video(face, speech, framed(face, timeline, settings.frame), settings.fps, settings.size, pool)
 
 
 def replay(face: Face, timeline: Timeline, settings: Settings = Settings(), pool: ExpressionPool | None = None
@@ -411,6 +413,8 @@ def replay(face: Face, timeline: Timeline, settings: Settings = Settings(), pool
     """Re-render a saved timeline without a voice: the video has a silent sound track."""
     rate = 22050
     silence = Speech(np.zeros(round(timeline.duration_s * rate), np.float32), rate, (), (), "none")
+    if timeline.crop_px is None:  # written before framing: it showed the whole image (unless --frame says)
+        timeline = dataclasses.replace(timeline, crop_px=(0, 0, *face.image.shape[1::-1]))
     return video_of(face, silence, timeline, settings, pool)
 
 

@@ -18,7 +18,7 @@ from imagetalk.options import check_options, option
 from imagetalk.speech import DEFAULT_VOICE, check_voice_name
 
 __all__ = ["Settings", "LifeSettings", "TimingRules", "EMOTIONS", "parse_emotions", "VIDEO_LEAD_S", "PLAYBACK_LEAD_S",
-           "TAIL_S", "LIVE_FPS", "LIVE_SIZE_PX"]
+           "TAIL_S", "LIVE_FPS", "LIVE_SIZE_PX", "FRAMINGS"]
 
 #: Silence before a video's speech: the mouth takes its first shape before the first sound (paper §4.1, rule 1).
 VIDEO_LEAD_S = 0.25
@@ -30,6 +30,8 @@ TAIL_S = 0.35
 #: The live window's own frame rate and face size (a smooth 60 fps, at a size that leaves room on the screen).
 LIVE_FPS = 60
 LIVE_SIZE_PX = 512
+#: How a video frames the picture: head and neck, head and shoulders, the whole image (``view.frame_box``).
+FRAMINGS = ("face", "bust", "full")
 
 
 @dataclass(frozen=True)
@@ -55,6 +57,9 @@ class Settings:
         last one holds for the rest. Empty for none.
     ease : bool
         Ease in and out between key frames instead of the paper's linear morph.
+    frame : str or None
+        The crop: ``"face"`` (head and neck), ``"bust"`` (head and shoulders) or ``"full"`` (the
+        whole image); ``None`` chooses by the face's share of the image (``view.default_framing``).
     """
 
     fps: int = option(30, "frames per second", flag="--fps", low=1, high=120)
@@ -70,6 +75,9 @@ class Settings:
         metavar="NAME[:STRENGTH],...")
     ease: bool = option(False, "ease in and out between mouth key frames instead of the paper's linear morph",
                         flag="--ease")
+    frame: str | None = option(None, "crop the video around the face: face (head and neck), bust (head and "
+                               "shoulders) or full (the whole image); default: bust when the face is under a "
+                               "sixth of the image's height, else full", flag="--frame", choices=FRAMINGS)
 
     def __post_init__(self) -> None:
         check_options(self)

@@ -230,6 +230,9 @@ class Timeline:
         Seed of the perturbation's pattern.
     ease : bool
         Ease in and out between key frames instead of the paper's linear morph.
+    crop_px : (int, int, int, int) or None
+        The steady crop of the video, ``(x0, y0, x1, y1)`` half-open in source pixels (``--frame``);
+        ``None`` until a video is framed (a timeline read from a file older than framing shows the whole image).
     """
 
     duration_s: float
@@ -241,6 +244,7 @@ class Timeline:
     jitter_px: float = 0.0
     seed: int = 0
     ease: bool = False
+    crop_px: tuple[int, int, int, int] | None = None
 
 
 # --------------------------------------------------------------------------- face

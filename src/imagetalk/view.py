@@ -8,6 +8,7 @@ face stage (where the mask lies on the picture) and the render stage (the pixels
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -18,15 +19,27 @@ from imagetalk.animate.emotion import emotion_weights
 from imagetalk.animate.life import blink_weight, head_at, head_depth, move_head, perturb
 from imagetalk.animate.pose import blend_offsets, mouth_weights
 from imagetalk.animate.visemes import SHAPES
+from imagetalk.errors import TimelineFileError
 from imagetalk.face.mask import expression_to_image, load_expressions, load_talk_mask
+from imagetalk.settings import FRAMINGS
 from imagetalk.types import ExpressionPool, Face, Timeline
 
 if TYPE_CHECKING:
     from imagetalk.render.face import FaceRenderer
 
-__all__ = ["FaceView", "Poser", "pose_at", "output_size", "draw_mask_overlay"]
+__all__ = ["FaceView", "Poser", "pose_at", "output_size", "draw_mask_overlay", "FRAMINGS", "frame_box",
+           "default_framing", "framed", "framing_of"]
 
 _MAX_DEFAULT_SIDE = 1920
+#: Each crop in face heights (the fitted face oval's box): (height, width / height, top above the oval's top).
+#: ``face`` is a square 1.8 face heights tall whose centre lies 0.6 face heights below the oval's top (about
+#: the nose), so it shows the head with 0.3 above and 0.5 of neck below; ``bust`` is 4:5, 3.2 face heights
+#: tall, starting 0.35 above the head, so the face sits in its upper third and the shoulders show.
+_CROPS = {"face": (1.8, 1.0, 0.3), "bust": (3.2, 0.8, 0.35)}
+#: With a face box smaller than this share of the image's height, the video is framed as a bust by default.
+#: The box runs from the brows to the chin, so a head-and-shoulders picture (the astronaut: 0.21) is framed
+#: already and stays whole; a half-length portrait (about 0.12) or a full-length one (0.05) is cropped.
+BUST_BELOW = 1 / 6
 #: Mouth shapes that close the lips: emotions may not part the lips while these are shown.
 _LIP_CLOSING = frozenset({"closed", "lip_teeth"})
 _MOUTH_SHAPES = frozenset(SHAPES)
@@ -104,9 +117,73 @@ def pose_at(poser: Poser, timeline: Timeline, time_s: float) -> np.ndarray:
     return vertices
 
 
-def output_size(face: Face, size: int | None = None) -> tuple[int, int]:
-    """``(width, height)`` of the frames: the long side ``size`` (the image's own, at most 1920, if ``None``), even."""
+def _face_box(face: Face) -> tuple[float, float, float, float]:
+    """``(left, top, right, bottom)`` of the fitted face oval in image pixels (the neutral face)."""
+    oval = face.mask.vertices_px[list(load_talk_mask().groups["face_oval"])]
+    (left, top), (right, bottom) = oval.min(axis=0), oval.max(axis=0)
+    return float(left), float(top), float(right), float(bottom)
+
+
+def default_framing(face: Face) -> str:
+    """``"bust"`` when the face box is under :data:`BUST_BELOW` (a sixth) of the image's height (a full-length
+    or half-length portrait), else ``"full"`` (a head shot is framed already)."""
+    _left, top, _right, bottom = _face_box(face)
+    return "bust" if bottom - top < BUST_BELOW * face.image.shape[0] else "full"
+
+
+def frame_box(face: Face, framing: str | None = None) -> tuple[int, int, int, int]:
+    """The steady crop of ``framing`` (:data:`FRAMINGS`; :func:`default_framing` if ``None``) in image pixels.
+
+    Computed once from the neutral mask, never from a pose, so the crop does not follow the head.
+    Returns the half-open ``(x0, y0, x1, y1)``: moved inside the image, cut to it where it is larger
+    (the aspect then gives way), with even width and height.
+    """
+    framing = framing or default_framing(face)
     height, width = face.image.shape[:2]
+    if framing == "full":
+        return 0, 0, width, height
+    tall, aspect, above = _CROPS[framing]
+    left, top, right, bottom = _face_box(face)
+    face_h = bottom - top
+    crop_w, crop_h = min(width, tall * aspect * face_h), min(height, tall * face_h)
+    x0 = min(max((left + right - crop_w) / 2, 0.0), width - crop_w)
+    y0 = min(max(top - above * face_h, 0.0), height - crop_h)
+    x0, y0 = round(x0), round(y0)
+    crop_w = max(2, min(round(crop_w), width - x0) // 2 * 2)
+    crop_h = max(2, min(round(crop_h), height - y0) // 2 * 2)
+    return x0, y0, x0 + crop_w, y0 + crop_h
+
+
+def framing_of(face: Face, crop_px: tuple[int, int, int, int]) -> str:
+    """The name of the framing whose crop is ``crop_px`` (``"crop"`` for one made by hand)."""
+    return next((name for name in FRAMINGS if frame_box(face, name) == tuple(crop_px)), "crop")
+
+
+def framed(face: Face, timeline: Timeline, framing: str | None) -> Timeline:
+    """``timeline`` with its crop: that of ``framing`` if given, else its own, else the default rule's.
+
+    Raises
+    ------
+    TimelineFileError
+        If the timeline's own crop does not lie inside this face's image (it was made for another picture).
+    """
+    if framing is not None or timeline.crop_px is None:
+        return dataclasses.replace(timeline, crop_px=frame_box(face, framing))
+    x0, y0, x1, y1 = timeline.crop_px
+    height, width = face.image.shape[:2]
+    if not (0 <= x0 < x1 <= width and 0 <= y0 < y1 <= height):
+        raise TimelineFileError(f"the timeline's crop {x0},{y0},{x1},{y1} does not lie inside this {width}x{height} "
+                                "image; give --frame face, bust or full to frame it anew")
+    return timeline
+
+
+def output_size(face: Face, size: int | None = None, crop_px: tuple[int, int, int, int] | None = None
+                ) -> tuple[int, int]:
+    """``(width, height)`` of the frames of ``crop_px`` (the whole image if ``None``): the long side ``size``
+    (the crop's own, at most 1920, if ``None``), even."""
+    height, width = face.image.shape[:2]
+    if crop_px is not None:
+        width, height = crop_px[2] - crop_px[0], crop_px[3] - crop_px[1]
     long_side = max(width, height)
     target = size or min(long_side, _MAX_DEFAULT_SIDE)
     scale = target / long_side if target != long_side else 1.0
@@ -127,6 +204,9 @@ class FaceView:
         The face's expressions and what posing needs, computed once.
     size_px : (int, int)
         ``(width, height)`` of the frames.
+    crop_px : (int, int, int, int)
+        The half-open ``(x0, y0, x1, y1)`` box of the image the frames show, in image pixels (steady:
+        see :func:`frame_box`); only it is drawn.
 
     Examples
     --------
@@ -137,11 +217,16 @@ class FaceView:
     face: Face
     poser: Poser
     size_px: tuple[int, int]
+    crop_px: tuple[int, int, int, int]
 
     @classmethod
-    def of(cls, face: Face, size: int | None = None, pool: ExpressionPool | None = None) -> FaceView:
-        """The view of ``face``: frames of long side ``size``, the expressions ``pool`` (packaged if ``None``)."""
-        return cls(face, Poser.for_face(face, pool), output_size(face, size))
+    def of(cls, face: Face, size: int | None = None, pool: ExpressionPool | None = None,
+           crop_px: tuple[int, int, int, int] | None = None) -> FaceView:
+        """The view of ``face``: frames of long side ``size`` showing ``crop_px`` (the whole image if ``None``),
+        the expressions ``pool`` (packaged if ``None``)."""
+        height, width = face.image.shape[:2]
+        crop = tuple(int(v) for v in crop_px) if crop_px is not None else (0, 0, width, height)
+        return cls(face, Poser.for_face(face, pool), output_size(face, size, crop), crop)
 
     @functools.cached_property
     def renderer(self) -> FaceRenderer:
@@ -157,7 +242,7 @@ class FaceView:
             outer_lip_upper=groups["outer_lip_upper"], outer_lip_lower=groups["outer_lip_lower"],
             eyes=[(groups["right_eye_upper"], groups["right_eye_lower"]),
                   (groups["left_eye_upper"], groups["left_eye_lower"])],
-            output_size=self.size_px)
+            output_size=self.size_px, crop_px=self.crop_px)
 
     def pose(self, timeline: Timeline, time_s: float) -> np.ndarray:
         """Every mask vertex at ``time_s`` of ``timeline``, ``(V, 2)`` float in source-image pixels."""
@@ -185,8 +270,8 @@ def draw_mask_overlay(frame: np.ndarray, vertices_px: np.ndarray, view: FaceView
     """
     from imagetalk.render.overlay import draw_mesh
 
-    face = view.face
     height, width = frame.shape[:2]
-    scale = np.array([width / face.image.shape[1], height / face.image.shape[0]])
-    return draw_mesh(frame, (vertices_px + 0.5) * scale - 0.5, face.mask.triangles, fixed=~view.poser.moving,
-                     supersample=False)
+    x0, y0, x1, y1 = view.crop_px
+    scale = np.array([width / (x1 - x0), height / (y1 - y0)])
+    return draw_mesh(frame, (vertices_px - (x0, y0) + 0.5) * scale - 0.5, view.face.mask.triangles,
+                     fixed=~view.poser.moving, supersample=False)

@@ -70,6 +70,7 @@ def timeline_to_json(timeline: Timeline) -> dict[str, Any]:
         "jitter_px": _r(timeline.jitter_px),
         "seed": timeline.seed,
         "ease": timeline.ease,
+        **({"crop": list(timeline.crop_px)} if timeline.crop_px is not None else {}),
     }
 
 
@@ -133,7 +134,22 @@ def timeline_from_json(raw: Any, known_shapes: Iterable[str] = ()) -> Timeline:
                                 f"speaking); {again}")
     if not 0 <= jitter <= 5:
         raise TimelineFileError(f"timeline field 'jitter_px' is {jitter}; it must be 0 to 5; {again}")
-    return Timeline(duration, keys, syllables, blinks, head, emotions, jitter, seed, bool(raw.get("ease", False)))
+    return Timeline(duration, keys, syllables, blinks, head, emotions, jitter, seed, bool(raw.get("ease", False)),
+                    _crop(raw.get("crop")))
+
+
+def _crop(value: Any) -> tuple[int, int, int, int] | None:
+    """The ``crop`` field, ``[x0, y0, x1, y1]`` in source pixels; ``None`` when absent (a file older than framing)."""
+    if value is None:
+        return None
+    if not (isinstance(value, list) and len(value) == 4 and all(type(v) is int for v in value)):
+        raise TimelineFileError(f"timeline field 'crop' is {value!r}; it must be four whole numbers [x0, y0, x1, y1] "
+                                "(pixels); write the timeline again with --timeline")
+    x0, y0, x1, y1 = value
+    if not (0 <= x0 < x1 and 0 <= y0 < y1):
+        raise TimelineFileError(f"timeline field 'crop' is {value!r}; it needs 0 <= x0 < x1 and 0 <= y0 < y1; "
+                                "write the timeline again with --timeline")
+    return x0, y0, x1, y1
 
 
 def _finite(value: Any, field: str) -> float:

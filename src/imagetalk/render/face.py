@@ -21,7 +21,8 @@ analytically: each pixel's coverage is the overlap of its extent with the open
 interval between the two contours, averaged over three sub-columns.
 
 Coordinates follow :mod:`imagetalk.render.warp`: pixel centres at integers;
-output pixels relate to source pixels by ``(v + 0.5) * scale - 0.5``.
+output pixels relate to source pixels by ``(v - (x0, y0) + 0.5) * scale - 0.5``,
+``(x0, y0)`` being the corner of the crop the frames show (the origin when none).
 Colours are in the image's channel order (the project's frames are RGB).
 """
 
@@ -59,7 +60,10 @@ class FaceRenderer:
     eyes : sequence of (upper, lower) pairs of sequences of int
         Upper and lower lid contours of each eye, corner to corner (corners shared).
     output_size : (int, int), optional
-        ``(width, height)`` of the frames; defaults to the image size.
+        ``(width, height)`` of the frames; defaults to the size of ``crop_px``.
+    crop_px : (int, int, int, int), optional
+        Half-open ``(x0, y0, x1, y1)`` box of the image the frames show, scaled to
+        ``output_size``; the whole image if None. Only the box is drawn.
 
     Attributes
     ----------
@@ -87,13 +91,18 @@ class FaceRenderer:
         outer_lip_lower: Sequence[int],
         eyes: Sequence[tuple[Sequence[int], Sequence[int]]] = (),
         output_size: tuple[int, int] | None = None,
+        crop_px: tuple[int, int, int, int] | None = None,
     ) -> None:
-        self._warper = MeshWarper(image, vertices_px, triangles, output_size=output_size)
-        self._src = np.ascontiguousarray(image)
-        h, w = self._src.shape[:2]
+        self._warper = MeshWarper(image, vertices_px, triangles, output_size=output_size, crop_px=crop_px)
+        h, w = image.shape[:2]
+        x0, y0, x1, y1 = crop_px or (0, 0, w, h)
+        # The mouth and the eyelids see the image from the crop's corner on, so their own mapping
+        # ``(v + 0.5) * scale - 0.5`` stays origin-free; they never reach above or left of a crop around the face.
+        self._origin = np.array([x0, y0], np.float64)
+        self._src = np.ascontiguousarray(image[y0:, x0:])
         ow, oh = self._warper.output_size
-        self._scale = np.array([ow / w, oh / h])
-        self._neutral = np.asarray(vertices_px, np.float64).reshape(-1, 2).copy()
+        self._scale = np.array([ow / (x1 - x0), oh / (y1 - y0)])
+        self._neutral = np.asarray(vertices_px, np.float64).reshape(-1, 2) - self._origin
         neutral_out = self._warper.neutral_target_px
         self._mouth = MouthInterior(self._src, self._neutral, inner_lip_upper, inner_lip_lower, outer_lip_upper,
                                     outer_lip_lower, self._scale, neutral_out)
@@ -115,8 +124,8 @@ class FaceRenderer:
         return self._warper.base
 
     def to_output(self, vertices_px: np.ndarray) -> np.ndarray:
-        """Source-pixel positions to output pixels: ``(v + 0.5) * scale - 0.5``."""
-        return (np.asarray(vertices_px, np.float64) + 0.5) * self._scale - 0.5
+        """Source-pixel positions to output pixels: ``(v - (x0, y0) + 0.5) * scale - 0.5``."""
+        return (np.asarray(vertices_px, np.float64) - self._origin + 0.5) * self._scale - 0.5
 
     def render(self, vertices_px: np.ndarray, out: np.ndarray | None = None,
                incremental: bool = False) -> np.ndarray:
@@ -140,6 +149,7 @@ class FaceRenderer:
         """
         v = np.asarray(vertices_px, np.float64).reshape(-1, 2)
         vo = self.to_output(v)
+        v = v - self._origin  # the mouth's and eyelids' coordinates (see __init__)
         frame = self._warper.warp(vo, out=out, incremental=incremental)
         box = self._warper.last_box
         self.last_box = box

@@ -50,6 +50,16 @@ def warm_up() -> None:
     w.triangle_ids(tgt)
 
 
+def _check_crop(crop_px: tuple[int, int, int, int] | None, width: int, height: int) -> tuple[int, int, int, int]:
+    """The crop box as four ints, the whole ``width`` x ``height`` image if ``None``."""
+    if crop_px is None:
+        return 0, 0, width, height
+    x0, y0, x1, y1 = (int(v) for v in crop_px)
+    if not (0 <= x0 < x1 <= width and 0 <= y0 < y1 <= height):
+        raise ValueError(f"crop {crop_px} is not inside the {width}x{height} image")
+    return x0, y0, x1, y1
+
+
 # --------------------------------------------------------------------------- public class
 
 
@@ -69,6 +79,11 @@ class MeshWarper:
         With another size, target positions are in output pixels and moved
         triangles are resampled once, straight from the full-resolution source;
         static regions are a resize of the source cached once.
+    crop_px : (int, int, int, int), optional
+        Half-open ``(x0, y0, x1, y1)`` box of the source that the frames show (the whole
+        image if None), scaled to ``output_size`` (default: the box's own size). Moved
+        triangles still sample the whole source, so a triangle that crosses the box's
+        edge is drawn from the pixels beyond it, not from a smeared edge row.
     static_tol_px : float, optional
         A vertex is static when its target is within this distance (per axis)
         of its neutral output position. Static triangles are copied, not resampled.
@@ -76,9 +91,9 @@ class MeshWarper:
     Attributes
     ----------
     neutral_target_px : (V, 2) float64 array
-        The target positions that reproduce the (resized) source exactly:
-        ``source_px`` itself, or ``(source_px + 0.5) * scale - 0.5`` when scaled
-        (pixel-centre-aligned, like ``cv2.resize``).
+        The target positions that reproduce the (cropped, resized) source exactly:
+        ``source_px`` itself, or ``(source_px - (x0, y0) + 0.5) * scale - 0.5`` when
+        cropped or scaled (pixel-centre-aligned, like ``cv2.resize``).
     last_box : tuple of int or None
         ``(x0, y0, x1, y1)`` half-open dirty box of the last :meth:`warp`,
         None when nothing moved.
@@ -95,6 +110,7 @@ class MeshWarper:
         triangles: np.ndarray,
         output_size: tuple[int, int] | None = None,
         static_tol_px: float = 1e-6,
+        crop_px: tuple[int, int, int, int] | None = None,
     ) -> None:
         image = np.asarray(image)
         if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
@@ -108,19 +124,23 @@ class MeshWarper:
             raise ValueError("triangle index out of range")
         self._tol = float(static_tol_px)
 
+        x0, y0, x1, y1 = _check_crop(crop_px, self._src_w, self._src_h)
         if output_size is None:
-            output_size = (self._src_w, self._src_h)
+            output_size = (x1 - x0, y1 - y0)
         self._out_w, self._out_h = int(output_size[0]), int(output_size[1])
-        self._scaled = (self._out_w, self._out_h) != (self._src_w, self._src_h)
+        whole = (x0, y0, x1, y1) == (0, 0, self._src_w, self._src_h)
+        # A crop is drawn like a resize even at scale 1: unmoved pixels come from the cached base.
+        self._scaled = not whole or (self._out_w, self._out_h) != (self._src_w, self._src_h)
         if self._scaled:
-            sx = self._out_w / self._src_w
-            sy = self._out_h / self._src_h
+            sx = self._out_w / (x1 - x0)
+            sy = self._out_h / (y1 - y0)
             self.neutral_target_px = np.column_stack(
-                [(self._source[:, 0] + 0.5) * sx - 0.5, (self._source[:, 1] + 0.5) * sy - 0.5]
+                [(self._source[:, 0] - x0 + 0.5) * sx - 0.5, (self._source[:, 1] - y0 + 0.5) * sy - 0.5]
             )
-            shrink = self._out_w * self._out_h < self._src_w * self._src_h
+            region = self._src_img[y0:y1, x0:x1]
+            shrink = self._out_w * self._out_h < region.shape[0] * region.shape[1]
             interp = cv2.INTER_AREA if shrink else cv2.INTER_LINEAR
-            self._base = cv2.resize(self._src_img, (self._out_w, self._out_h), interpolation=interp)
+            self._base = cv2.resize(region, (self._out_w, self._out_h), interpolation=interp)
         else:
             self.neutral_target_px = self._source.copy()
             self._base = self._src_img
