@@ -47,7 +47,9 @@ _PARAMS_STEP_PX = 0.125  # quantization step of vertex offsets
 
 
 def _r(value: float) -> float:
-    return round(float(value), 4)
+    # Not rounded: JSON keeps a float exactly (its shortest repr), so --from-timeline draws the very same frames
+    # (rounded to 0.1 ms and 1e-4, the head curve and the keys moved pixels by up to 2 levels).
+    return float(value)
 
 
 def timeline_to_json(timeline: Timeline) -> dict[str, Any]:
