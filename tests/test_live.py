@@ -403,3 +403,28 @@ def test_key_table_and_change_cost_are_recorded(face_path):
         player.step()
         (change_ms,) = player.stats().changes_ms
         assert 0 < change_ms < 50  # about 0.2 ms; generous for shared machines
+
+
+@needs_pygame
+def test_f3_switches_between_the_framing_and_the_whole_image(face_path, tmp_path):
+    import cv2
+    import skimage.data
+
+    canvas = np.full((1400, 600, 3), 70, np.uint8)  # a half-length portrait: the face is small in it
+    canvas[:512, 44:556] = skimage.data.astronaut()
+    path = tmp_path / "tall.png"
+    cv2.imwrite(str(path), cv2.cvtColor(canvas, cv2.COLOR_RGB2BGR))
+    clock = FakeClock()
+    with live.LivePlayer([str(path), face_path], STILL, headless=True, clock=clock, threaded=False,
+                         stream=fake_stream, warm=False, audio=False) as player:
+        player.step()
+        assert player.framing == "bust" and player.view.crop_px == pipeline.frame_box(player.face, "bust")
+        assert player.view.size_px[1] == 512 and player.window.size == player.view.size_px
+        player.post_key("f3")
+        clock.now += 0.02
+        player.step()
+        assert player.framing == "full" and player.view.crop_px == (0, 0, 600, 1400)
+        assert player.window.size == player.view.size_px == (220, 512)
+        player.post_key("tab")  # the demo face is a head shot, shown whole: F3 still means "the other one"
+        player.step()
+        assert player.framing == "bust"

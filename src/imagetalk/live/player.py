@@ -15,7 +15,8 @@ now)``, posed and drawn by one :class:`~imagetalk.pipeline.FaceView` per picture
 next one is made for the current time, so lips and sound stay locked.
 
 Keys: Enter speaks the prompt, Tab switches image, F1 (or M when the prompt is empty) toggles the mask
-overlay, F2 cycles emotions, Ctrl+V pastes, Esc quits. Lines typed in the terminal are spoken too.
+overlay, F2 cycles emotions, F3 switches between the framing (``--frame``, the video's crop) and the whole image
+(or, for a picture shown whole, a bust), Ctrl+V pastes, Esc quits. Lines typed in the terminal are spoken too.
 """
 
 from __future__ import annotations
@@ -154,6 +155,7 @@ class LivePlayer:
         self.seed, self.fps, self.headless, self.pace = seed, fps, headless, not headless
         self.measure = headless if measure is None else measure
         self.overlay = False
+        self.switched = False  # F3: the other framing
         self._running = True
         self._stats = LiveStats()
         self._faces: list[pipeline.Face | None] = [None] * len(self.paths)
@@ -162,7 +164,7 @@ class LivePlayer:
         self.schedule = Schedule(self.settings, seed, held)
         self.window = Window(pg, self.view.size_px, self._title(), {
             "quit": self.quit, "next_image": self.next_image, "toggle_overlay": self.toggle_overlay,
-            "next_emotion": self.next_emotion}, self.say)
+            "next_emotion": self.next_emotion, "toggle_frame": self.toggle_frame}, self.say)
         self._out: Mixer | Silent = Silent()
         if audio:
             try:
@@ -206,6 +208,22 @@ class LivePlayer:
         """Fade to the next emotion: none, then each of EMOTIONS in turn (F2)."""
         return self.schedule.next_emotion(self.clock.time)
 
+    def toggle_frame(self) -> str:
+        """Switch between the framing and the whole image (F3); returns the framing now shown."""
+        self.switched = not self.switched
+        self._show_face(self.face)
+        framing = self.framing
+        self.window.message = f"frame: {framing}"
+        return framing
+
+    @property
+    def framing(self) -> str:
+        """How the face is framed now: ``--frame`` (or the default rule), or after F3 the other one."""
+        chosen = self.settings.frame or pipeline.default_framing(self.face)
+        if not self.switched:
+            return chosen
+        return "bust" if chosen == "full" else "full"
+
     def paste(self, text: str | None = None) -> None:
         """Add the clipboard's text (or ``text``) to the prompt (Ctrl+V)."""
         self.window.paste(text)
@@ -214,7 +232,7 @@ class LivePlayer:
         self._running = False
 
     def post_key(self, name: str, ctrl: bool = False) -> None:
-        """Post a key press as pygame would: ``return``, ``backspace``, ``tab``, ``f1``, ``f2``, ``m``, ``escape``."""
+        """Post a key press as pygame would: ``return``, ``backspace``, ``tab``, ``f1`` to ``f3``, ``m``, ``escape``."""
         self.window.post_key(name, ctrl)
 
     def post_text(self, text: str) -> None:
@@ -359,7 +377,7 @@ class LivePlayer:
     def _show_face(self, face: pipeline.Face) -> None:
         # Only a new face makes a new view: a new utterance is only a new timeline.
         self.face = face
-        self.view = pipeline.FaceView.of(face, self.settings.size)
+        self.view = pipeline.FaceView.of(face, self.settings.size, crop_px=pipeline.frame_box(face, self.framing))
         self._neutral_gap = self.view.lip_gap_px(face.mask.vertices_px)
 
     def _warm_renderer(self) -> None:

@@ -24,7 +24,7 @@ from imagetalk.errors import ImageTalkError
 __all__ = ["Window", "KEYS", "ACTIONS", "BAR_PX", "find_cjk_font", "load_pygame"]
 
 BAR_PX = 52
-_HELP = "type Chinese, Enter speaks · Tab image · F1 mask · F2 emotion · Esc quits"
+_HELP = "type Chinese, Enter speaks · Tab image · F1 mask · F2 emotion · F3 frame · Esc quits"
 
 #: Key presses to actions: ``(pygame key, modifier or None)`` to an action's name, or None for "nothing".
 #: A key held with a modifier is looked up with it first, then alone.
@@ -36,6 +36,7 @@ KEYS: dict[tuple[str, str | None], str | None] = {
     ("K_TAB", None): "next_image",
     ("K_F1", None): "toggle_overlay",
     ("K_F2", None): "next_emotion",
+    ("K_F3", None): "toggle_frame",
     ("K_v", "KMOD_CTRL"): "paste",
     ("K_INSERT", "KMOD_SHIFT"): "paste",
     ("K_m", None): "m",  # the overlay, while the prompt is empty
@@ -44,7 +45,7 @@ KEYS: dict[tuple[str, str | None], str | None] = {
 }
 _MODIFIERS = ("KMOD_CTRL", "KMOD_SHIFT", "KMOD_ALT")
 #: The actions the window is given (the others are its own).
-ACTIONS = ("quit", "next_image", "toggle_overlay", "next_emotion")
+ACTIONS = ("quit", "next_image", "toggle_overlay", "next_emotion", "toggle_frame")
 
 
 def load_pygame(headless: bool = False):
@@ -165,7 +166,7 @@ class Window:
         return self._keys.get((key, 0))
 
     def post_key(self, name: str, ctrl: bool = False) -> None:
-        """Post a key press as pygame would: ``return``, ``backspace``, ``tab``, ``f1``, ``f2``, ``m``, ``escape``."""
+        """Post a key press as pygame would: ``return``, ``backspace``, ``tab``, ``f1`` to ``f3``, ``m``, ``escape``."""
         pg = self._pg
         key = getattr(pg, f"K_{name}" if len(name) == 1 else f"K_{name.upper()}")
         mod = pg.KMOD_CTRL if ctrl else pg.KMOD_NONE
