@@ -311,3 +311,14 @@ def test_idle_sessions_are_dropped_without_waiting_for_a_request(astronaut):
     while len(store) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert len(store) == 0
+
+
+def test_the_mask_carries_the_crop_of_each_framing(client, session):
+    mask = client.get(f"/api/s/{session['session']}/mask").json()
+    assert set(mask["frames"]) == {"face", "bust", "full"} and mask["frame"] in mask["frames"]
+    assert mask["frames"]["full"] == [0, 0, session["width"], session["height"]]
+    for name in ("face", "bust"):
+        x0, y0, x1, y1 = mask["frames"][name]
+        assert 0 <= x0 < x1 <= session["width"] and 0 <= y0 < y1 <= session["height"]
+        assert (x1 - x0) % 2 == 0 and (y1 - y0) % 2 == 0
+    assert session["mask"]["frames"] == mask["frames"]  # the upload's answer has them too

@@ -15,6 +15,7 @@ from fastapi import APIRouter, File, Response, UploadFile
 
 from imagetalk import pipeline
 from imagetalk.errors import MaskFileError
+from imagetalk.settings import FRAMINGS
 from imagetalk.web.models import BoxRequest, DragRequest
 from imagetalk.web.sessions import Session
 from imagetalk.web.state import SessionDep, StateDep, WebError, generic_mask
@@ -26,11 +27,16 @@ router = APIRouter(prefix="/api/s/{session_id}")
 
 
 def mask_json(session: Session) -> dict[str, Any]:
-    """The session's current mask as the page holds it: vertices and face box in pixels, angle, undo depth."""
-    mask = session.face.mask
+    """The session's current mask as the page holds it: vertices and face box in pixels, angle, undo depth, and
+    the crop of each framing (``frames``, ``[x0, y0, x1, y1]`` in pixels, as ``--frame`` crops a video) with the
+    one chosen by default (``frame``)."""
+    face = session.face
+    mask = face.mask
     return {"vertices": np.round(mask.vertices_px, 3).tolist(),
-            "box": [round(v, 3) for v in pipeline.box_of(session.face)],
-            "angle": mask.angle_rad, "source": mask.source, "undo": len(session.history)}
+            "box": [round(v, 3) for v in pipeline.box_of(face)],
+            "angle": mask.angle_rad, "source": mask.source, "undo": len(session.history),
+            "frames": {name: list(pipeline.frame_box(face, name)) for name in FRAMINGS},
+            "frame": pipeline.default_framing(face)}
 
 
 @router.get("/mask")
