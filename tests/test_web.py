@@ -136,6 +136,15 @@ def test_idle_stream_and_video_download(client, session):
     assert video.content[4:8] == b"ftyp"
     gone = client.post(f"/api/s/{sid}/video", json={"utt": "nope"})
     assert gone.status_code == 404 and "Speak" in gone.json()["error"]
+    # Framed as the page shows it: the face crop is square.
+    framed = client.post(f"/api/s/{sid}/video", json={"utt": utterance["utt"], "frame": "face"})
+    import av
+
+    with av.open(io.BytesIO(framed.content)) as container:
+        stream = container.streams.video[0]
+        assert stream.codec_context.width == stream.codec_context.height
+    bad = client.post(f"/api/s/{sid}/video", json={"utt": utterance["utt"], "frame": "torso"})
+    assert bad.status_code == 422
 
 
 @pytest.mark.parametrize("body, status, words", [

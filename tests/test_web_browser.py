@@ -305,3 +305,51 @@ def test_expression_editor_live_and_saved(page):
     page.screenshot(path=str(_shot("web_expression.png")))
     pool = page.evaluate("""async () => (await (await fetch(`/api/s/${window.imagetalk.sid}/pool.json`)).json())""")
     assert list(pool["expressions"]) == ["open"]
+
+
+def _canvas_pixels(page) -> np.ndarray:
+    """The face canvas as drawn (WebGL copied into a 2D canvas), ``(h, w, 3)``."""
+    width, height, values = page.evaluate("""() => {
+        const gl = document.getElementById("gl"), copy = document.createElement("canvas");
+        copy.width = gl.width; copy.height = gl.height;
+        const ctx = copy.getContext("2d"); ctx.drawImage(gl, 0, 0);
+        return [gl.width, gl.height, Array.from(ctx.getImageData(0, 0, gl.width, gl.height).data)];
+    }""")
+    return np.asarray(values, np.float64).reshape(height, width, 4)[:, :, :3]
+
+
+def test_a_tall_portrait_is_framed_and_can_be_shown_whole(page, server, tmp_path):
+    import cv2
+    import skimage.data
+
+    canvas = np.full((1400, 600, 3), 70, np.uint8)  # a half-length portrait: the face is small in it
+    canvas[:512, 44:556] = skimage.data.astronaut()
+    path = tmp_path / "tall.png"
+    cv2.imwrite(str(path), cv2.cvtColor(canvas, cv2.COLOR_RGB2BGR))
+    old = page.evaluate("() => window.imagetalk.sid")
+    page.set_input_files("#file", str(path))
+    page.wait_for_function(f"() => window.imagetalk.sid !== {old!r} && window.imagetalk.frames > 3", timeout=60000)
+    _url, app = server
+    face = app.state.imagetalk.sessions.get(page.evaluate("() => window.imagetalk.sid")).face
+    assert page.input_value("#frame") == "bust"
+    x0, y0, x1, y1 = pipeline.frame_box(face, "bust")
+    assert page.evaluate("() => window.imagetalk.crop") == [x0, y0, x1, y1]
+    page.uncheck("#show-mask")
+    time.sleep(0.2)
+    drawn = _canvas_pixels(page)
+    height, width = drawn.shape[:2]
+    assert abs(width / height - (x1 - x0) / (y1 - y0)) < 0.02
+    # The canvas shows the crop, not the whole picture squeezed in (the idle face moves a little).
+    expected = cv2.resize(canvas[y0:y1, x0:x1], (width, height), interpolation=cv2.INTER_AREA)
+    whole = cv2.resize(canvas, (width, height), interpolation=cv2.INTER_AREA)
+    assert np.abs(drawn - expected).mean() < 0.4 * np.abs(drawn - whole).mean()
+    page.screenshot(path=str(_shot("web_frame_bust.png")))
+    page.select_option("#frame", "full")
+    page.wait_for_function("() => window.imagetalk.crop[3] === 1400", timeout=10000)
+    time.sleep(0.2)
+    drawn = _canvas_pixels(page)
+    assert abs(drawn.shape[1] / drawn.shape[0] - 600 / 1400) < 0.02
+    page.select_option("#frame", "face")
+    page.wait_for_function("() => window.imagetalk.crop[2] - window.imagetalk.crop[0] === "
+                           "window.imagetalk.crop[3] - window.imagetalk.crop[1]", timeout=10000)
+    assert page.evaluate("() => window.imagetalk.frames > 0")

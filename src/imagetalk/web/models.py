@@ -110,9 +110,11 @@ class SpeakRequest(Life):
 
 
 class VideoRequest(BaseModel):
-    """``POST /video``: which kept utterance to render."""
+    """``POST /video``: which kept utterance to render, and how to frame it (the page's frame control;
+    ``None`` for the default rule)."""
 
     utt: str = Field(..., max_length=64)
+    frame: Literal[option_of(pipeline.Settings, "frame").choices] | None = None  # type: ignore[valid-type]
 
 
 #: A position in image pixels; far outside any image is refused, not clipped.

@@ -9,6 +9,7 @@ path before streaming, kept for comparisons (``benchmarks/bench_web.py``).
 from __future__ import annotations
 
 import base64
+import dataclasses
 import json
 import secrets
 import tempfile
@@ -183,7 +184,8 @@ def video(session: SessionDep, request: VideoRequest):
         raise WebError(404, "that utterance is no longer kept; press Speak again, then download")
     with tempfile.TemporaryDirectory(prefix="imagetalk-web-") as folder:
         path = Path(folder) / "talk.mp4"
-        pipeline.video_of(session.face, utterance.speech, utterance.timeline, utterance.settings).save(path)
+        settings = dataclasses.replace(utterance.settings, frame=request.frame)
+        pipeline.video_of(session.face, utterance.speech, utterance.timeline, settings).save(path)
         data = path.read_bytes()
     return Response(data, media_type="video/mp4",
                     headers={"Content-Disposition": 'attachment; filename="imagetalk.mp4"'})

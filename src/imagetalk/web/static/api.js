@@ -50,7 +50,7 @@ export async function prepareSpeech(sid, key) {
   return response.ok;
 }
 
-export const video = (sid, utt) => blob(`${face(sid)}/video`, jsonBody({ utt }));
+export const video = (sid, utt, frame) => blob(`${face(sid)}/video`, jsonBody({ utt, frame }));
 
 // ------------------------------------------------------------------ the mask (paper §5.2)
 

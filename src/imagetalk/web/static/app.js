@@ -27,7 +27,7 @@ import { decodeStream } from "./stream.js";
 import { $, clearError, download, fail, lifeSettings, say, voiceName } from "./ui.js";
 
 let page = null; // the parts below, once the server's info is in
-let face = null; // { sid, width, height, scale, image }: the face shown
+let face = null; // { sid, width, height, crop, scale, image }: the face shown, and the part of it framed
 let ready = false;
 
 // ------------------------------------------------------------------ window.imagetalk: a read-only view for tests and the curious
@@ -36,7 +36,7 @@ const view = {};
 const fields = {
   ready: () => ready, info: () => page?.info ?? null,
   sid: () => face?.sid ?? null, width: () => face?.width ?? 0, height: () => face?.height ?? 0,
-  scale: () => face?.scale ?? 1, image: () => face?.image ?? null,
+  scale: () => face?.scale ?? 1, image: () => face?.image ?? null, crop: () => face?.crop ?? null,
   renderer: () => page?.stage.renderer ?? null, frames: () => page?.stage.frames ?? 0,
   drawnAt: () => page?.stage.drawnAt ?? 0,
   neutral: () => page?.editor.neutral ?? null, preview: () => page?.editor.preview ?? null,
@@ -86,6 +86,21 @@ function afterChange() {
   page.preparer.invalidate(); page.preparer.schedule();
 }
 
+// The part of the picture shown: `crop` ([x0, y0, x1, y1], image pixels), the largest it fits on screen.
+function frameFace(crop) {
+  face.crop = crop;
+  face.scale = stageScale(crop[2] - crop[0], crop[3] - crop[1]);
+}
+
+// The "frame" control: the face, the bust or the whole image (as `--frame` crops a video). The crop is the
+// mask's as it is now, and stays while the face moves.
+function reframe() {
+  if (!face || !page.editor.frames) return;
+  frameFace(page.editor.frames[$("frame").value]);
+  page.editor.setView(face);
+  page.stage.show(face, face.image, page.info.triangles);
+}
+
 async function loadFace(file) {
   if (!file) return;
   clearError(); say(`fitting the mask to ${file.name}…`);
@@ -94,14 +109,16 @@ async function loadFace(file) {
   const image = new Image();
   image.src = api.imageUrl(body.session);
   try { await image.decode(); } catch (_) { fail("the browser cannot show this image"); return; }
-  face = { sid: body.session, width: body.width, height: body.height, image, scale: stageScale(body.width, body.height) };
+  face = { sid: body.session, width: body.width, height: body.height, image };
+  $("frame").value = body.mask.frame;
+  frameFace(body.mask.frames[body.mask.frame]);
   page.speaker.setFace(face.sid);
   page.motion.clearIdle();
   page.editor.setFace(face, body.mask, body.expressions);
   page.preparer.setFace(face.sid);
   const renderer = page.stage.show(face, image, page.info.triangles);
   $("drop-hint").hidden = true; $("stage").hidden = false;
-  for (const id of ["speak", "undo", "reset", "save-mask", "expr-name"]) $(id).disabled = false;
+  for (const id of ["speak", "undo", "reset", "save-mask", "expr-name", "frame"]) $(id).disabled = false;
   $("download").disabled = true;
   page.editor.updateButtons();
   say(`mask fitted (${body.mask.source}); drawing with ${renderer.kind}` +
@@ -114,6 +131,7 @@ async function loadFace(file) {
 
 function wireFace() {
   const drop = $("drop");
+  $("frame").addEventListener("change", reframe);
   $("file").addEventListener("change", (e) => loadFace(e.target.files[0]));
   drop.addEventListener("dragover", (e) => { e.preventDefault(); drop.classList.add("over"); });
   drop.addEventListener("dragleave", () => drop.classList.remove("over"));
@@ -142,7 +160,7 @@ function wireSpeech() {
   $("download").addEventListener("click", async () => {
     say("rendering the MP4 on the server…");
     try {
-      const blob = await api.video(face.sid, speaker.lastUtt);
+      const blob = await api.video(face.sid, speaker.lastUtt, $("frame").value); // framed as on the page
       download(blob, "imagetalk.mp4"); say(`video downloaded (${(blob.size / 1024).toFixed(0)} kB)`);
     } catch (_) { say(""); }
   });

@@ -11,7 +11,8 @@ export class Editor {
   // `info`: the server's /api/info (triangles, movable); `onChange()`: the mask or the pool changed.
   constructor({ info, onChange }) {
     this.info = info; this.onChange = onChange;
-    this.sid = null; this.scale = 1; // the face, and its image pixels to CSS pixels
+    this.sid = null; this.scale = 1; this.origin = [0, 0]; // the face; its image pixels to CSS pixels from `origin`
+    this.frames = null; this.frame = "full"; // each framing's crop, and the default one (from the server)
     this.neutral = null; this.box = null; this.angle = 0; this.undo = 0; // the mask as the server has it
     this.preview = null; this.previewBox = null; this.dragging = null; // a drag under way
     this.expr = null; this.exprName = ""; // the key frame being edited
@@ -19,15 +20,20 @@ export class Editor {
   }
 
   setFace(face, mask, expressions) {
-    this.sid = face.sid; this.scale = face.scale;
+    this.sid = face.sid;
+    this.setView(face);
     this.expr = null; this.preview = null;
     $("edit-expr").checked = false;
     this.apply(mask);
     this.fillExpressions(expressions);
   }
 
+  // The face's framing changed: its scale on screen and the crop's corner.
+  setView(face) { this.scale = face.scale; this.origin = face.crop.slice(0, 2); }
+
   apply(mask) {
     this.neutral = Float32Array.from(mask.vertices.flat());
+    if (mask.frames) { this.frames = mask.frames; this.frame = mask.frame; }
     this.box = mask.box; this.angle = mask.angle; this.undo = mask.undo; this.preview = null;
     this.updateButtons();
   }
@@ -51,7 +57,8 @@ export class Editor {
 
   imagePoint(event) {
     const rect = $("overlay").getBoundingClientRect();
-    return [(event.clientX - rect.left) / this.scale, (event.clientY - rect.top) / this.scale];
+    const [ox, oy] = this.origin;
+    return [(event.clientX - rect.left) / this.scale + ox, (event.clientY - rect.top) / this.scale + oy];
   }
 
   // Image coordinates into the box's own (unrotated) frame.
@@ -147,29 +154,30 @@ export class Editor {
 
   // The mesh, its movable vertices and (while the mask is edited) its box, over the face just drawn at `pos`.
   drawOverlay(pos, base) {
-    const canvas = $("overlay"), ctx = canvas.getContext("2d"), s = this.scale;
+    const canvas = $("overlay"), ctx = canvas.getContext("2d"), s = this.scale, [ox, oy] = this.origin;
+    const X = (x) => (x - ox) * s, Y = (y) => (y - oy) * s; // image pixels to the overlay's
     ctx.clearRect(0, 0, canvas.width, canvas.height);
     const editingMask = $("edit-mask").checked && !this.expr;
     if (!$("show-mask").checked && !editingMask && !this.expr) return;
     const v = this.expr ? pos : base, movable = this.info.movable;
     ctx.lineWidth = 1; ctx.strokeStyle = "rgba(120,255,160,0.55)"; ctx.beginPath();
     for (const [a, b, c] of this.info.triangles) {
-      ctx.moveTo(v[2 * a] * s, v[2 * a + 1] * s); ctx.lineTo(v[2 * b] * s, v[2 * b + 1] * s);
-      ctx.lineTo(v[2 * c] * s, v[2 * c + 1] * s); ctx.closePath();
+      ctx.moveTo(X(v[2 * a]), Y(v[2 * a + 1])); ctx.lineTo(X(v[2 * b]), Y(v[2 * b + 1]));
+      ctx.lineTo(X(v[2 * c]), Y(v[2 * c + 1])); ctx.closePath();
     }
     ctx.stroke();
     ctx.fillStyle = "rgba(255,230,80,0.9)";
-    for (let i = 0; i < movable.length; i++) if (movable[i]) ctx.fillRect(v[2 * i] * s - 1.5, v[2 * i + 1] * s - 1.5, 3, 3);
+    for (let i = 0; i < movable.length; i++) if (movable[i]) ctx.fillRect(X(v[2 * i]) - 1.5, Y(v[2 * i + 1]) - 1.5, 3, 3);
     if (this.dragging && this.dragging.kind === "vertex") {
       const i = this.dragging.index; ctx.fillStyle = "#f33";
-      ctx.beginPath(); ctx.arc(v[2 * i] * s, v[2 * i + 1] * s, 4, 0, 2 * Math.PI); ctx.fill();
+      ctx.beginPath(); ctx.arc(X(v[2 * i]), Y(v[2 * i + 1]), 4, 0, 2 * Math.PI); ctx.fill();
     }
     if (editingMask && this.box) {
       const corners = this.boxCorners();
       ctx.strokeStyle = "#3af"; ctx.lineWidth = 2; ctx.beginPath();
-      corners.forEach(([x, y], k) => (k ? ctx.lineTo(x * s, y * s) : ctx.moveTo(x * s, y * s)));
+      corners.forEach(([x, y], k) => (k ? ctx.lineTo(X(x), Y(y)) : ctx.moveTo(X(x), Y(y))));
       ctx.closePath(); ctx.stroke(); ctx.fillStyle = "#3af";
-      for (const [x, y] of corners) ctx.fillRect(x * s - 5, y * s - 5, 10, 10);
+      for (const [x, y] of corners) ctx.fillRect(X(x) - 5, Y(y) - 5, 10, 10);
     }
   }
 

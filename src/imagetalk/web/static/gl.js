@@ -1,14 +1,17 @@
 // The face renderers: the Talk Mask's triangles, textured with the picture and warped to the positions
 // given, plus the dark mouth interior. WebGL when the browser has it, else a 2D canvas.
 //
-// createRenderer(canvas, image, triangles, width, height) → { kind, software, draw(pos, uv, mouthFan, alpha) }:
+// createRenderer(canvas, image, triangles, width, height, crop) → { kind, software, draw(pos, uv, mouthFan, alpha) }:
 // `pos` the vertices in image pixels, `uv` their texture coordinates, `mouthFan` a triangle fan in image
-// pixels (or null) drawn with opacity `alpha`. `software`: drawn without a GPU (each frame then costs much
+// pixels (or null) drawn with opacity `alpha`. `crop` ([x0, y0, x1, y1], image pixels; the whole image if
+// absent) is the part of the picture the canvas shows, as `--frame` crops a video. `software`: drawn without a GPU (each frame then costs much
 // of a core, and the idle face is drawn less often).
 
 const VERTEX_SHADER = `
-  attribute vec2 aPos; attribute vec2 aUv; uniform vec2 uSize; varying vec2 vUv;
-  void main() { vec2 c = (aPos + 0.5) / uSize * 2.0 - 1.0; gl_Position = vec4(c.x, -c.y, 0.0, 1.0); vUv = aUv; }`;
+  attribute vec2 aPos; attribute vec2 aUv; uniform vec2 uOrigin; uniform vec2 uSize; varying vec2 vUv;
+  void main() {
+    vec2 c = (aPos - uOrigin + 0.5) / uSize * 2.0 - 1.0; gl_Position = vec4(c.x, -c.y, 0.0, 1.0); vUv = aUv;
+  }`;
 const TEXTURE_SHADER = `
   precision mediump float; uniform sampler2D uTex; varying vec2 vUv;
   void main() { gl_FragColor = texture2D(uTex, vUv); }`;
@@ -30,7 +33,12 @@ function compile(gl, vertexSource, fragmentSource) {
   return program;
 }
 
-function webglRenderer(canvas, image, triangles, width, height) {
+const cropOf = (crop, width, height) => {
+  const [x0, y0, x1, y1] = crop || [0, 0, width, height];
+  return { x0, y0, w: x1 - x0, h: y1 - y0 };
+};
+
+function webglRenderer(canvas, image, triangles, width, height, crop) {
   // Drawn without a GPU? A context the browser itself calls slow is refused at first; Chromium's SwiftShader
   // is not (headless Chromium draws with it), so the renderer's name is asked too.
   const options = { preserveDrawingBuffer: true, premultipliedAlpha: false, antialias: true };
@@ -53,7 +61,11 @@ function webglRenderer(canvas, image, triangles, width, height) {
   const count = triangles.length * 3;
   const positions = gl.createBuffer(), uvs = gl.createBuffer(), mouth = gl.createBuffer();
   // The whole picture first, unwarped: the mesh covers only the head and its guard ring.
-  const W = width - 0.5, H = height - 0.5;
+  const W = width - 0.5, H = height - 0.5, view = cropOf(crop, width, height);
+  const place = (program) => {
+    gl.uniform2f(gl.getUniformLocation(program, "uOrigin"), view.x0, view.y0);
+    gl.uniform2f(gl.getUniformLocation(program, "uSize"), view.w, view.h);
+  };
   const quadPos = gl.createBuffer(), quadUv = gl.createBuffer();
   gl.bindBuffer(gl.ARRAY_BUFFER, quadPos);
   gl.bufferData(gl.ARRAY_BUFFER, new Float32Array([-0.5, -0.5, W, -0.5, -0.5, H, W, H]), gl.STATIC_DRAW);
@@ -65,7 +77,7 @@ function webglRenderer(canvas, image, triangles, width, height) {
       gl.viewport(0, 0, canvas.width, canvas.height);
       gl.clearColor(0, 0, 0, 1); gl.clear(gl.COLOR_BUFFER_BIT);
       gl.useProgram(textured);
-      gl.uniform2f(gl.getUniformLocation(textured, "uSize"), width, height);
+      place(textured);
       gl.enableVertexAttribArray(0); gl.enableVertexAttribArray(1);
       gl.bindBuffer(gl.ARRAY_BUFFER, quadPos); gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 0, 0);
       gl.bindBuffer(gl.ARRAY_BUFFER, quadUv); gl.vertexAttribPointer(1, 2, gl.FLOAT, false, 0, 0);
@@ -78,7 +90,7 @@ function webglRenderer(canvas, image, triangles, width, height) {
       gl.drawElements(gl.TRIANGLES, count, gl.UNSIGNED_SHORT, 0);
       if (mouthFan && alpha > 0) {
         gl.useProgram(coloured);
-        gl.uniform2f(gl.getUniformLocation(coloured, "uSize"), width, height);
+        place(coloured);
         gl.uniform4f(gl.getUniformLocation(coloured, "uColour"), 0.16, 0.04, 0.05, alpha);
         gl.enable(gl.BLEND); gl.blendFunc(gl.SRC_ALPHA, gl.ONE_MINUS_SRC_ALPHA);
         gl.bindBuffer(gl.ARRAY_BUFFER, mouth); gl.bufferData(gl.ARRAY_BUFFER, mouthFan, gl.DYNAMIC_DRAW);
@@ -92,18 +104,20 @@ function webglRenderer(canvas, image, triangles, width, height) {
 }
 
 // Without WebGL: every triangle drawn as a clipped affine drawImage.
-function canvasRenderer(canvas, image, triangles, width, height) {
-  const ctx = canvas.getContext("2d");
+function canvasRenderer(canvas, image, triangles, width, height, crop) {
+  const ctx = canvas.getContext("2d"), view = cropOf(crop, width, height);
   return {
     kind: "2d", software: true,
     draw(pos, uv, mouthFan, alpha) {
-      const s = canvas.width / width, W = width, H = height;
-      ctx.setTransform(1, 0, 0, 1, 0, 0); ctx.drawImage(image, 0, 0, canvas.width, canvas.height);
+      const s = canvas.width / view.w, W = width, H = height, ox = view.x0, oy = view.y0;
+      ctx.setTransform(1, 0, 0, 1, 0, 0);
+      ctx.drawImage(image, ox, oy, view.w, view.h, 0, 0, canvas.width, canvas.height);
       for (const [a, b, c] of triangles) {
         const u0 = uv[2 * a] * W, v0 = uv[2 * a + 1] * H, u1 = uv[2 * b] * W, v1 = uv[2 * b + 1] * H;
         const u2 = uv[2 * c] * W, v2 = uv[2 * c + 1] * H;
-        const x0 = pos[2 * a] * s, y0 = pos[2 * a + 1] * s, x1 = pos[2 * b] * s, y1 = pos[2 * b + 1] * s;
-        const x2 = pos[2 * c] * s, y2 = pos[2 * c + 1] * s;
+        const x0 = (pos[2 * a] - ox) * s, y0 = (pos[2 * a + 1] - oy) * s;
+        const x1 = (pos[2 * b] - ox) * s, y1 = (pos[2 * b + 1] - oy) * s;
+        const x2 = (pos[2 * c] - ox) * s, y2 = (pos[2 * c + 1] - oy) * s;
         const det = (u1 - u0) * (v2 - v0) - (u2 - u0) * (v1 - v0);
         if (Math.abs(det) < 1e-9) continue;
         const ma = ((x1 - x0) * (v2 - v0) - (x2 - x0) * (v1 - v0)) / det;
@@ -119,13 +133,14 @@ function canvasRenderer(canvas, image, triangles, width, height) {
       }
       if (mouthFan && alpha > 0) {
         ctx.fillStyle = `rgba(41,10,13,${alpha})`; ctx.beginPath();
-        for (let i = 2; i < mouthFan.length; i += 2) ctx.lineTo(mouthFan[i] * s, mouthFan[i + 1] * s);
+        for (let i = 2; i < mouthFan.length; i += 2) ctx.lineTo((mouthFan[i] - ox) * s, (mouthFan[i + 1] - oy) * s);
         ctx.closePath(); ctx.fill();
       }
     },
   };
 }
 
-export function createRenderer(canvas, image, triangles, width, height) {
-  return webglRenderer(canvas, image, triangles, width, height) || canvasRenderer(canvas, image, triangles, width, height);
+export function createRenderer(canvas, image, triangles, width, height, crop) {
+  return webglRenderer(canvas, image, triangles, width, height, crop)
+    || canvasRenderer(canvas, image, triangles, width, height, crop);
 }

@@ -20,15 +20,17 @@ export class Stage {
     this.frame = this.frame.bind(this);
   }
 
-  // A new face: new canvases at its size on screen, and its renderer (returned).
+  // A new face (or a new framing of it): new canvases at the size of its crop on screen, and its renderer
+  // (returned). `face.crop` is [x0, y0, x1, y1] in image pixels.
   show(face, image, triangles) {
     this.face = face;
-    const w = Math.round(face.width * face.scale), h = Math.round(face.height * face.scale);
+    const [x0, y0, x1, y1] = face.crop;
+    const w = Math.round((x1 - x0) * face.scale), h = Math.round((y1 - y0) * face.scale);
     // A new canvas each time: a canvas keeps the first kind of context it was given.
     const old = $("gl"), gl = document.createElement("canvas");
     gl.id = "gl"; gl.width = w; gl.height = h; old.replaceWith(gl);
     const overlay = $("overlay"); overlay.width = w; overlay.height = h;
-    this.renderer = createRenderer(gl, image, triangles, face.width, face.height);
+    this.renderer = createRenderer(gl, image, triangles, face.width, face.height, face.crop);
     return this.renderer;
   }
 
