@@ -243,6 +243,26 @@ def test_scaled_output():
     assert res.shape == (192, 256, 3)
 
 
+
+def test_a_crop_draws_what_the_whole_frame_draws_there():
+    w, h = 128, 96
+    img = textured(w, h, seed=12)
+    src, tris = grid_mesh(w, h, 9, 7)
+    crop = (32, 12, 96, 76)  # the moved vertex's triangles cross the crop's edge
+    whole, part = MeshWarper(img, src, tris), MeshWarper(img, src, tris, crop_px=crop)
+    assert part.output_size == (64, 64)
+    assert np.array_equal(part.warp(part.neutral_target_px), img[12:76, 32:96])
+    moved = src.copy()
+    moved[interior(src, w, h)] += (3.0, -2.0)
+    expected = whole.warp(moved)[12:76, 32:96].astype(int)
+    got = part.warp(moved - (32, 12)).astype(int)
+    assert np.abs(got - expected).max() <= 1  # sampled from beyond the crop, not from a smeared edge
+    scaled = MeshWarper(img, src, tris, output_size=(32, 32), crop_px=crop)
+    assert np.array_equal(scaled.base, cv2.resize(img[12:76, 32:96], (32, 32), interpolation=cv2.INTER_AREA))
+    with pytest.raises(ValueError, match="crop"):
+        MeshWarper(img, src, tris, crop_px=(0, 0, 200, 50))
+
+
 # --------------------------------------------------------------------------- mouth
 
 
