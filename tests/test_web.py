@@ -136,6 +136,15 @@ def test_idle_stream_and_video_download(client, session):
     assert video.content[4:8] == b"ftyp"
     gone = client.post(f"/api/s/{sid}/video", json={"utt": "nope"})
     assert gone.status_code == 404 and "Speak" in gone.json()["error"]
+    # Framed as the page shows it: the face crop is square.
+    framed = client.post(f"/api/s/{sid}/video", json={"utt": utterance["utt"], "frame": "face"})
+    import av
+
+    with av.open(io.BytesIO(framed.content)) as container:
+        stream = container.streams.video[0]
+        assert stream.codec_context.width == stream.codec_context.height
+    bad = client.post(f"/api/s/{sid}/video", json={"utt": utterance["utt"], "frame": "torso"})
+    assert bad.status_code == 422
 
 
 @pytest.mark.parametrize("body, status, words", [
@@ -324,3 +333,14 @@ def test_a_phone_photo_can_be_uploaded(client, astronaut, tmp_path, suffix):
     answer = client.post("/api/face", files={"file": (path.name, path.read_bytes(), "application/octet-stream")})
     assert answer.status_code == 200, answer.text
     assert (answer.json()["width"], answer.json()["height"]) == (512, 512)
+
+
+def test_the_mask_carries_the_crop_of_each_framing(client, session):
+    mask = client.get(f"/api/s/{session['session']}/mask").json()
+    assert set(mask["frames"]) == {"face", "bust", "full"} and mask["frame"] in mask["frames"]
+    assert mask["frames"]["full"] == [0, 0, session["width"], session["height"]]
+    for name in ("face", "bust"):
+        x0, y0, x1, y1 = mask["frames"][name]
+        assert 0 <= x0 < x1 <= session["width"] and 0 <= y0 < y1 <= session["height"]
+        assert (x1 - x0) % 2 == 0 and (y1 - y0) % 2 == 0
+    assert session["mask"]["frames"] == mask["frames"]  # the upload's answer has them too
