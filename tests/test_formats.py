@@ -50,7 +50,7 @@ def _decode(path: Path) -> dict:
 def _frames_of(lines: list[str]) -> int:
     """The frame count the ``wrote ...`` line reports."""
     words = lines[-1].split(", ")
-    return int(next(w for w in words if w.endswith(" frames")).split()[0])
+    return int(next(w for w in words if " frames" in w).split()[0])
 
 
 @pytest.mark.parametrize(("suffix", "container", "video", "audio"), [
