@@ -30,6 +30,7 @@ examples:
   imagetalk say face.jpg "你好，我是孫中山。" -o hello.mp4
   imagetalk say clip.mp4 --text-file speech.txt -o out.mp4 --timeline out.json
   imagetalk fit face.jpg -o face.mask.json --preview check.png
+  imagetalk faces group.jpg --preview faces.png   number every face; then say group.jpg ... --face 1
   imagetalk say drawing.png "大家好" --box 120,80,200,240 -o out.mp4
   imagetalk say face.jpg "你好" --emotion happy:0.7 --visemes mouth.tsv --params face.bin
   imagetalk say face.jpg --from-timeline out.json -o again.mp4
@@ -98,8 +99,8 @@ def _face_arguments(command: argparse.ArgumentParser) -> None:
     command.add_argument("--points", metavar="RX,RY;LX,LY;MRX,MRY;MLX,MLY", help="place the mask by the "
                          "subject's right eye, left eye, right and left mouth corner (pixels; the subject's "
                          "right is the image's left): for drawings landmarks miss")
-    command.add_argument("--face", type=int, default=0, metavar="N", help="which face, largest first "
-                         "(default 0)")
+    command.add_argument("--face", type=int, default=0, metavar="N", help="which face, largest first, equal "
+                         "sizes left to right; 'imagetalk faces IMAGE' shows the numbers (default 0)")
     command.add_argument("--frame-time", type=float, metavar="SECONDS", help="for a video: the frame to "
                          "use (default: the first with a face)")
 
@@ -200,6 +201,18 @@ def _add_fit(commands) -> None:
     _face_arguments(fit)
 
 
+def _add_faces(commands) -> None:
+    faces = commands.add_parser("faces", help="list the faces in a picture, numbered as --face takes them",
+                                description="Find every face in IMAGE, small faces in big photos and group "
+                                "photos included, and list them largest first (equal sizes left to right): the "
+                                "number is what 'say --face N' and 'fit --face N' take.")
+    faces.add_argument("image", metavar="IMAGE", help="a photo or drawing, or a video clip to take a frame from")
+    faces.add_argument("--json", action="store_true", help='print [{"index": N, "box": [x, y, w, h], '
+                       '"score": s}], in pixels of the image as given')
+    faces.add_argument("--preview", metavar="OUT.png", help="also draw each face's box with its number")
+    faces.add_argument("--frame-time", type=float, metavar="SECONDS", help="for a video: the frame to use")
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="imagetalk",
@@ -208,7 +221,7 @@ def _parser() -> argparse.ArgumentParser:
         epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"imagetalk {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for add in (_add_say, _add_pinyin, _add_play, _add_serve_and_voices, _add_fit):
+    for add in (_add_say, _add_pinyin, _add_play, _add_serve_and_voices, _add_fit, _add_faces):
         add(commands)
     return parser
 
@@ -382,9 +395,33 @@ def _run_fit(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_faces(args: argparse.Namespace) -> int:
+    from imagetalk import pipeline
+
+    if args.preview:
+        _check_output(args.preview, args.image)
+    pixels, name = pipeline.read_face(args.image, args.frame_time)
+    faces = pipeline.list_faces(pixels, name)
+    # Boxes in the file's own pixels, though a huge photo is searched in a copy shrunk as it is loaded.
+    sx, sy = pipeline.source_scale(args.image, pixels)
+    rows = [{"index": i, "box": [round(x * sx), round(y * sy), round(w * sx), round(h * sy)],
+             "score": round(face.score, 3)} for i, face in enumerate(faces) for x, y, w, h in [face.box_px]]
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        print(f"{'face':>4}  {'x':>6} {'y':>6} {'width':>6} {'height':>6}  score")
+        for row in rows:
+            print(f"{row['index']:>4}  " + " ".join(f"{v:>6}" for v in row["box"]) + f"  {row['score']:.2f}")
+    if args.preview:
+        pipeline.save_faces_preview(pixels, faces, args.preview)
+        print(f"wrote {args.preview}", file=sys.stderr)
+    return 0
+
+
 #: What each command runs: a table, so a new command is one line here and one ``_add_...`` above.
 _COMMANDS = {"say": _run_say_command, "demo": _run_demo, "pinyin": _run_pinyin, "play": _run_play,
-             "serve": _run_serve, "voices": _run_voices, "setup": _run_setup, "pool": _run_pool, "fit": _run_fit}
+             "serve": _run_serve, "voices": _run_voices, "setup": _run_setup, "pool": _run_pool, "fit": _run_fit,
+             "faces": _run_faces}
 
 
 def _main(argv: Sequence[str] | None) -> int:

@@ -66,11 +66,13 @@ __all__ = [
 ]
 
 #: Names loaded on first access, from the modules that need the face stage (OpenCV) and the renderer.
-_LAZY = {**dict.fromkeys(("FaceView", "Poser", "pose_at", "output_size", "draw_mask_overlay"), "imagetalk.view"),
+_LAZY = {**dict.fromkeys(("FaceView", "Poser", "pose_at", "output_size", "draw_mask_overlay", "save_faces_preview"),
+                         "imagetalk.view"),
          **dict.fromkeys(("Box", "box_of", "move_mask_box", "drag_mask", "mask_folds", "expression_from_vertices",
                           "parse_points"),
                          "imagetalk.editing"),
-         "load_talk_mask": "imagetalk.face.mask"}
+         "load_talk_mask": "imagetalk.face.mask", "list_faces": "imagetalk.face.search",
+         "source_scale": "imagetalk.media.size"}
 __all__ += sorted(_LAZY)
 _SENTENCE_ENDS = "。！？!?.…\n"
 _VIDEO_SCAN_S = 10.0

@@ -9,6 +9,8 @@ face stage (where the mask lies on the picture) and the render stage (the pixels
 from __future__ import annotations
 
 import functools
+import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -19,12 +21,12 @@ from imagetalk.animate.life import blink_weight, head_at, head_depth, move_head,
 from imagetalk.animate.pose import blend_offsets, mouth_weights
 from imagetalk.animate.visemes import SHAPES
 from imagetalk.face.mask import expression_to_image, load_expressions, load_talk_mask
-from imagetalk.types import ExpressionPool, Face, Timeline
+from imagetalk.types import ExpressionPool, Face, FaceLandmarks, Timeline
 
 if TYPE_CHECKING:
     from imagetalk.render.face import FaceRenderer
 
-__all__ = ["FaceView", "Poser", "pose_at", "output_size", "draw_mask_overlay"]
+__all__ = ["FaceView", "Poser", "pose_at", "output_size", "draw_mask_overlay", "save_faces_preview"]
 
 _MAX_DEFAULT_SIDE = 1920
 #: Mouth shapes that close the lips: emotions may not part the lips while these are shown.
@@ -190,3 +192,21 @@ def draw_mask_overlay(frame: np.ndarray, vertices_px: np.ndarray, view: FaceView
     scale = np.array([width / face.image.shape[1], height / face.image.shape[0]])
     return draw_mesh(frame, (vertices_px + 0.5) * scale - 0.5, face.mask.triangles, fixed=~view.poser.moving,
                      supersample=False)
+
+
+def save_faces_preview(image: np.ndarray, faces: Sequence[FaceLandmarks], path: str | os.PathLike[str]) -> None:
+    """Draw each face's box with its number (what ``--face`` takes) over ``image``; write it as PNG, atomically.
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8 array
+        The picture the faces were found in.
+    faces : sequence of FaceLandmarks
+        In the order of ``pipeline.list_faces``.
+    path : path-like
+        The PNG to write; nothing is left under this name if writing fails.
+    """
+    from imagetalk.media.image import write_png
+    from imagetalk.render.overlay import draw_boxes
+
+    write_png(path, draw_boxes(image, [face.box_px for face in faces]))

@@ -10,20 +10,15 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 
-from imagetalk.errors import FaceNotFoundError, ImageInputError, SettingsError
+from imagetalk.errors import SettingsError
 from imagetalk.face.geometry import _fitted, _frame, _mask_to_image, _rotation, signed_areas
+from imagetalk.face.search import DETECT_MAX_SIDE, MIN_IMAGE_SIDE, list_faces
 from imagetalk.types import FaceLandmarks, FittedMask, TalkMask
 
 __all__ = ["locate_face", "fit_image", "fit_to_landmarks", "MIN_IMAGE_SIDE", "DETECT_MAX_SIDE"]
 
-#: Images with a side shorter than this hold too little face to fit a mask to.
-MIN_IMAGE_SIDE = 64
-#: Landmarks are found on a copy no longer than this; the models see 128-192 px anyway,
-#: and a full-size 8000 px letterbox would cost hundreds of megabytes.
-DETECT_MAX_SIDE = 1280
 
 # Upper and lower inner-lip landmarks that face each other, left to right;
 # a closed mouth may put them in the wrong order by a fraction of a pixel.
@@ -35,22 +30,15 @@ _EYELID_PAIRS = ((246, 7), (161, 144), (159, 145), (157, 153), (173, 155),
                  (466, 249), (388, 373), (386, 374), (384, 380), (398, 382))
 
 
-def _check_image_size(image_size: tuple[int, int]) -> None:
-    width, height = image_size
-    if min(width, height) < MIN_IMAGE_SIDE:
-        raise ImageInputError(f"the image is only {width}x{height} pixels; a face needs at least "
-                              f"{MIN_IMAGE_SIDE}x{MIN_IMAGE_SIDE}: give a larger picture")
-
-
 def locate_face(image: np.ndarray, face_index: int = 0, name: str = "the image") -> FaceLandmarks:
-    """Face landmarks of one face, found on a copy at most :data:`DETECT_MAX_SIDE` pixels long.
+    """Face landmarks of one face of :func:`~imagetalk.face.search.list_faces`, small faces in big photos included.
 
     Parameters
     ----------
     image : (H, W, 3) uint8 array
         RGB (grey and RGBA are accepted, as by ``find_faces``).
     face_index : int
-        Which face, largest first.
+        Which face, in ``list_faces``' order: largest box first, equal areas left to right.
     name : str
         How to call the image in error messages.
 
@@ -69,31 +57,11 @@ def locate_face(image: np.ndarray, face_index: int = 0, name: str = "the image")
     SettingsError
         If ``face_index`` asks for a face that is not there.
     """
-    # Imported here so that loading the mask (and the tests of pure geometry) needs no model.
-    from imagetalk.face.landmarks import find_faces
-
-    height, width = image.shape[:2]
-    _check_image_size((width, height))
-    scale = min(1.0, DETECT_MAX_SIDE / max(width, height))
-    small = image
-    if scale < 1.0:
-        size = (max(1, round(width * scale)), max(1, round(height * scale)))
-        small = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
-    faces = find_faces(small)
-    if not faces:
-        raise FaceNotFoundError(f"no face found in {name!r}; fit the mask by hand with --box X,Y,W,H, "
-                                "--points with the eyes and mouth corners, or --mask MASK.json")
+    faces = list_faces(image, name)
     if not 0 <= face_index < len(faces):
         raise SettingsError(f"--face {face_index} asked for, but only {len(faces)} face(s) found in {name!r}; "
-                            f"use 0 to {len(faces) - 1}")
-    face = faces[face_index]
-    if scale == 1.0:
-        return face
-    # Map back with the per-axis scale actually applied (rounding changed it slightly).
-    factor = np.array([width / small.shape[1], height / small.shape[0]])
-    x, y, w, h = face.box_px
-    return FaceLandmarks(points_px=face.points_px * factor, score=face.score,
-                         box_px=(x * factor[0], y * factor[1], w * factor[0], h * factor[1]))
+                            f"use 0 to {len(faces) - 1} (see 'imagetalk faces IMAGE')")
+    return faces[face_index]
 
 
 def fit_image(mask: TalkMask, image: np.ndarray, face_index: int = 0, name: str = "the image") -> FittedMask:

@@ -42,6 +42,7 @@ from ai_edge_litert.interpreter import Interpreter
 from imagetalk.face.detector import FULL_RANGE, SHORT_RANGE, Detection, _anchors, _decode, _DetectorSpec
 from imagetalk.face.detector import KEYPOINTS as KEYPOINTS  # importable from here, as it always was
 from imagetalk.face.prepare import _map_back, _to_rgb, _variants
+from imagetalk.face.search import order_faces
 from imagetalk.types import FaceLandmarks
 
 __all__ = ["find_faces", "FaceMeshModels", "Detection", "get_models"]
@@ -268,24 +269,33 @@ class FaceMeshModels:
         list of FaceLandmarks
             In detection order, presence >= :data:`MIN_PRESENCE` only.
         """
-        found = []
-        for det in self.detect(image_rgb, full_range=full_range):
-            pts, presence = self.landmarks(image_rgb, *self.roi_from_detection(det))
-            if presence < MIN_PRESENCE:
-                continue
-            if refine:
-                pts2, presence2 = self.landmarks(image_rgb, *self.roi_from_landmarks(pts))
-                # Keep the first fit if the second crop lost the face.
-                if presence2 >= MIN_PRESENCE:
-                    pts, presence = pts2, presence2
-            found.append(
-                FaceLandmarks(
-                    points_px=pts[:, :2].copy(),
-                    score=presence,
-                    box_px=tuple(float(v) for v in det.box_px),
-                )
-            )
-        return found
+        found = [self.face_at(image_rgb, det, refine) for det in self.detect(image_rgb, full_range=full_range)]
+        return [face for face in found if face is not None]
+
+    def face_at(self, image_rgb: np.ndarray, det: Detection, refine: bool = True) -> FaceLandmarks | None:
+        """Fit the mesh to one detection; ``None`` if the mesh does not trust it (see :meth:`faces`).
+
+        Parameters
+        ----------
+        image_rgb : (H, W, 3) uint8 array
+            The image the detection's pixels are in (full resolution is fine: only the crop is read).
+        det : Detection
+        refine : bool
+            As for :meth:`faces`.
+
+        Returns
+        -------
+        FaceLandmarks or None
+        """
+        pts, presence = self.landmarks(image_rgb, *self.roi_from_detection(det))
+        if presence < MIN_PRESENCE:
+            return None
+        if refine:
+            pts2, presence2 = self.landmarks(image_rgb, *self.roi_from_landmarks(pts))
+            # Keep the first fit if the second crop lost the face.
+            if presence2 >= MIN_PRESENCE:
+                pts, presence = pts2, presence2
+        return FaceLandmarks(points_px=pts[:, :2].copy(), score=presence, box_px=tuple(float(v) for v in det.box_px))
 
 
 _models: FaceMeshModels | None = None
@@ -322,7 +332,8 @@ def find_faces(image_rgb: np.ndarray) -> tuple[FaceLandmarks, ...]:
     Returns
     -------
     tuple of FaceLandmarks
-        Largest face (by detector box area) first; empty if none was found.
+        Largest face (by detector box area) first, equal areas left to right
+        (:func:`~imagetalk.face.search.order_faces`); empty if none was found.
         ``points_px`` is (468, 2) float64 in the given image's pixels, ``score``
         the landmark presence, ``box_px`` the detector box ``(x, y, w, h)``.
 
@@ -338,6 +349,5 @@ def find_faces(image_rgb: np.ndarray) -> tuple[FaceLandmarks, ...]:
             faces = models.faces(img, full_range=full_range)
         if faces:
             mapped = [_map_back(f, scale, offset) for f in faces]
-            mapped.sort(key=lambda f: -(f.box_px[2] * f.box_px[3]))
-            return tuple(mapped)
+            return order_faces(mapped)
     return ()

@@ -12,8 +12,8 @@ import math
 import numpy as np
 
 from imagetalk.errors import SettingsError
-from imagetalk.face.fit import _check_image_size
 from imagetalk.face.geometry import _fitted, _frame, _mask_to_image
+from imagetalk.face.search import _check_image_size
 from imagetalk.types import FittedMask, TalkMask
 
 __all__ = ["fit_to_box", "fit_to_points", "parse_points"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["draw_mesh"]
+__all__ = ["draw_mesh", "draw_boxes"]
 
 
 def draw_mesh(image: np.ndarray, vertices_px: np.ndarray, triangles: np.ndarray,
@@ -44,4 +44,32 @@ def draw_mesh(image: np.ndarray, vertices_px: np.ndarray, triangles: np.ndarray,
     for index, point in enumerate(points):
         colour = (250, 170, 40) if fixed is not None and fixed[index] else (240, 40, 60)
         cv2.circle(canvas, tuple(point), scale * 16, colour, -1, cv2.LINE_AA, shift=4)
+    return canvas
+
+
+def draw_boxes(image: np.ndarray, boxes_px: list[tuple[float, float, float, float]]) -> np.ndarray:
+    """The image with each box drawn and numbered (0, 1, ... in the order given), to tell faces apart.
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8 array
+        RGB picture.
+    boxes_px : list of (x, y, w, h)
+        Boxes in pixels.
+
+    Returns
+    -------
+    (H, W, 3) uint8 array
+        A new RGB image; the input is unchanged.
+    """
+    canvas = np.array(image, dtype=np.uint8, copy=True)
+    # Lines and numbers in proportion to the picture, so they read on a 10,000 px photo as on a 512 px one.
+    thick = max(2, round(max(image.shape[:2]) / 400))
+    for number, (x, y, w, h) in enumerate(boxes_px):
+        top_left, bottom_right = (round(x), round(y)), (round(x + w), round(y + h))
+        cv2.rectangle(canvas, top_left, bottom_right, (255, 230, 0), thick, cv2.LINE_AA)
+        size = max(0.6, min(w, h) / 60)
+        origin = (round(x) + thick, max(round(y) - 2 * thick, round(22 * size)))
+        for colour, width in (((0, 0, 0), 3 * thick), ((255, 230, 0), thick)):
+            cv2.putText(canvas, str(number), origin, cv2.FONT_HERSHEY_SIMPLEX, size, colour, width, cv2.LINE_AA)
     return canvas
