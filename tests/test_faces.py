@@ -194,3 +194,28 @@ def test_order_is_largest_first_then_left_to_right():
     faces = [face(500, 0, 100), face(100, 50, 100), face(300, 0, 120), face(100, 10, 100)]
     ordered = search.order_faces(faces)
     assert [f.box_px[:2] for f in ordered] == [(300, 0), (100, 10), (100, 50), (500, 0)]
+
+
+def test_the_web_app_lists_the_faces_and_refits_the_one_clicked(client, group_photo):
+    path, (big, small) = group_photo
+    answer = client.post("/api/face", files={"file": ("group.png", path.read_bytes(), "image/png")})
+    assert answer.status_code == 200, answer.text
+    body = answer.json()
+    assert [f["index"] for f in body["faces"]] == [0, 1]
+    assert _near(body["faces"][1]["box"], small) and _near(body["faces"][0]["box"], big)
+    sid = body["session"]
+
+    def centre(mask):
+        vertices = np.asarray(mask["vertices"])
+        return vertices.mean(axis=0)
+
+    assert np.abs(centre(body["mask"]) - (big[:2] + big[2:] / 2)).max() < big[2]
+    chosen = client.post(f"/api/s/{sid}/face", json={"index": 1})
+    assert chosen.status_code == 200, chosen.text
+    assert chosen.json()["face"] == 1 and chosen.json()["undo"] == 1
+    assert np.abs(centre(chosen.json()) - (small[:2] + small[2:] / 2)).max() < small[2]
+    # Reset returns to the chosen face's fit; undo to the first face's.
+    reset = client.post(f"/api/s/{sid}/mask/reset").json()
+    assert np.allclose(reset["vertices"], chosen.json()["vertices"])
+    assert client.post(f"/api/s/{sid}/face", json={"index": 2}).status_code == 400
+    assert client.post(f"/api/s/{sid}/face", json={"index": -1}).status_code in (400, 422)

@@ -139,6 +139,12 @@ class BoxRequest(BaseModel):
     commit: bool = False
 
 
+class FaceRequest(BaseModel):
+    """``POST /face``: fit the mask to face ``index`` of the upload's ``faces`` (largest first, as ``--face``)."""
+
+    index: int = Field(..., ge=0, lt=1000)
+
+
 class ExpressionRequest(BaseModel):
     """``POST /expression/{name}``: every mask vertex of the edited key frame, in image pixels."""
 

@@ -89,6 +89,8 @@ class Session:
     user_expressions: dict[str, np.ndarray] = field(default_factory=dict)
     utterances: OrderedDict[str, Utterance] = field(default_factory=OrderedDict)
     image_png: bytes = b""
+    #: Every face found in the picture, ``{"index", "box", "score"}``, in ``--face`` order (the page numbers them).
+    faces: list[dict[str, Any]] = field(default_factory=list)
     lock: threading.RLock = field(default_factory=threading.RLock)
     last_used: float = field(default_factory=time.monotonic)
     #: The first part of what the page will likely speak next, made while the text was typed (web/routes/speak.py).

@@ -14,7 +14,7 @@ from imagetalk.errors import ImageTalkError
 from imagetalk.web.codec import sniff_image
 from imagetalk.web.state import WebError
 
-__all__ = ["read_limited", "decode_face", "png", "without_path"]
+__all__ = ["read_limited", "decode_face", "face_boxes", "png", "without_path"]
 
 
 def read_limited(upload: UploadFile, limit: int, what: str) -> bytes:
@@ -58,6 +58,17 @@ def decode_face(data: bytes, max_side: int) -> pipeline.Face:
             return pipeline.fit_face(image, "the uploaded image")
         except ImageTalkError as error:
             raise WebError(400, without_path(str(error), path, "the uploaded image")) from None
+
+
+def face_boxes(image: np.ndarray) -> list[dict]:
+    """Every face in the picture as the page draws them: ``{"index", "box": [x, y, w, h], "score"}``, in
+    ``--face`` order; empty if none is found (the mask was then placed some other way)."""
+    try:
+        faces = pipeline.list_faces(image)
+    except ImageTalkError:
+        return []
+    return [{"index": i, "box": [round(v, 1) for v in face.box_px], "score": round(face.score, 3)}
+            for i, face in enumerate(faces)]
 
 
 def png(image: np.ndarray) -> bytes:

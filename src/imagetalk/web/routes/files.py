@@ -7,11 +7,12 @@ from typing import Annotated
 from fastapi import APIRouter, File, Response, UploadFile
 
 from imagetalk import pipeline
-from imagetalk.web.models import CHOICES, MAX_TEXT_CHARS
+from imagetalk.errors import ImageTalkError
+from imagetalk.web.models import CHOICES, MAX_TEXT_CHARS, FaceRequest
 from imagetalk.web.routes.expressions import expression_names
 from imagetalk.web.routes.mask import mask_json
-from imagetalk.web.state import SessionDep, StateDep, generic_mask
-from imagetalk.web.uploads import decode_face, png, read_limited
+from imagetalk.web.state import SessionDep, StateDep, WebError, generic_mask
+from imagetalk.web.uploads import decode_face, face_boxes, png, read_limited
 
 __all__ = ["router"]
 
@@ -40,13 +41,30 @@ def info(state: StateDep):
 
 @router.post("/face")
 def upload_face(state: StateDep, file: Annotated[UploadFile, File()]):
-    """A new session for the uploaded face: its size, the fitted mask and the expressions to edit."""
+    """A new session for the uploaded face: its size, the fitted mask (the largest face), the expressions to
+    edit, and every face found (``faces``: index, box, score), to choose another with ``POST /s/{id}/face``."""
     limits = state.settings
     face = decode_face(read_limited(file, limits.max_upload_bytes, "image"), limits.max_image_side)
     session = state.sessions.create(face, png(face.image))
+    session.faces = face_boxes(face.image)
     height, width = face.image.shape[:2]
     return {"session": session.id, "width": width, "height": height, "mask": mask_json(session),
-            "expressions": expression_names(session)}
+            "expressions": expression_names(session), "faces": session.faces}
+
+
+@router.post("/s/{session_id}/face")
+def choose_face(session: SessionDep, request: FaceRequest):
+    """Fit the mask to another of the picture's faces (undoable; Reset then returns to this face's fit)."""
+    if request.index >= len(session.faces):
+        raise WebError(400, f"there is no face {request.index}: the picture has {len(session.faces)}")
+    try:
+        fitted = pipeline.fit_face(session.face.image, "the image", face_index=request.index)
+    except ImageTalkError as error:
+        raise WebError(400, str(error)) from None
+    with session.lock:
+        session.auto_mask = fitted.mask
+        session.set_mask(fitted.mask)
+        return {**mask_json(session), "face": request.index}
 
 
 @router.get("/s/{session_id}/image.png")
