@@ -35,6 +35,8 @@ const blob = async (path, options) => (await request(path, options)).blob();
 export const serverInfo = () => json("/api/info");
 export const uploadFace = (file) => json("/api/face", fileBody(file));
 export const imageUrl = (sid) => `${face(sid)}/image.png`;
+/** Fit the mask to face `index` of the upload's `faces` (numbered as `imagetalk say --face`). */
+export const chooseFace = (sid, index) => json(`${face(sid)}/face`, jsonBody({ index }));
 export const idleStream = (sid, life) => json(`${face(sid)}/idle`, jsonBody(life));
 
 // ------------------------------------------------------------------ speech

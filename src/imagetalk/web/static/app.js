@@ -10,7 +10,7 @@
 //   prepare.js  the first part made while the text is typed
 //   gl.js       the renderers (WebGL, 2D canvas); mouth.js the mouth's interior and the lips' mark
 //   stage.js    the canvases and the frame loop
-//   editor.js   the mask and expression editors
+//   editor.js   the mask and expression editors; faces.js the choice of face in a group photo
 //   debug.js    the switches for comparisons (window.imagetalkDebug, ?debug=1)
 //   ui.js       the status and error lines, downloads, the settings form
 
@@ -18,6 +18,7 @@ import * as api from "./api.js";
 import { Sound } from "./audio.js";
 import { debugRequested, showDebugSwitches } from "./debug.js";
 import { Editor } from "./editor.js";
+import { showFaces } from "./faces.js";
 import { Motion } from "./motion.js";
 import { Mouth } from "./mouth.js";
 import { PREPARE_AFTER_MS, Preparer } from "./prepare.js";
@@ -106,6 +107,7 @@ async function loadFace(file) {
   page.editor.updateButtons();
   say(`mask fitted (${body.mask.source}); drawing with ${renderer.kind}` +
     `${renderer.software ? " without a GPU (the idle face at 15 fps)" : ""}. Type text and press Speak.`);
+  showFaces(face, body.faces, (mask) => { page.editor.apply(mask); afterChange(); });
   await loadIdle();
   page.preparer.invalidate(); page.preparer.schedule(); // text typed before the face was chosen
 }
