@@ -45,6 +45,8 @@ TILE_FACE_PX = 13
 #: The tile pass runs when the largest face found is shorter than this fraction of the picture's long side.
 SMALL_FACE_FRACTION = 0.2
 _TILE = 192
+#: Tiles whose pixels vary less than this (standard deviation, levels of 255) are not searched.
+_FLAT = 3.0
 #: More than the largest face a level is for: bigger ones are whole in the next, coarser level.
 _OVERLAP = 32
 
@@ -121,8 +123,12 @@ def _detect_tiles(models, level: np.ndarray, back: np.ndarray, out: tuple[list, 
     boxes, keypoints, scores = out
     for top in _starts(level.shape[0]):
         for left in _starts(level.shape[1]):
+            tile = level[top:top + _TILE, left:left + _TILE]
+            # Sky, walls and studio backdrops hold no face: a glance at every fourth pixel skips them.
+            if tile[::4, ::4].std() < _FLAT:
+                continue
             corner = np.array([left, top], dtype=np.float64)
-            for det in models.detect(level[top:top + _TILE, left:left + _TILE], full_range=True):
+            for det in models.detect(tile, full_range=True):
                 x0y0 = (det.box_px[:2] + corner) * back
                 boxes.append([*x0y0, *(x0y0 + det.box_px[2:] * back)])
                 keypoints.append((det.keypoints_px + corner) * back)
