@@ -7,7 +7,7 @@ group), shrunk and pasted into grey noisy canvases: a 10,000 x 6,000 photo with 
 issue's 7,000 x 3,000 photo with a 970 px face, a 1,200 x 800 group photo, and the astronaut itself
 (512 px, an ordinary portrait, where the search must cost nothing more). The old path is what
 ``locate_face`` did before: a copy at most 1,280 px long, then ``find_faces``. Median of 5 runs after
-one warm-up, milliseconds; "faces" is how many each found.
+one warm-up, old and new in turn, milliseconds; "faces" is how many each found.
 """
 
 from __future__ import annotations
@@ -77,21 +77,23 @@ def _photos() -> list[tuple[str, np.ndarray]]:
             ("1200x800 group, 150 + 100 px", group), ("512x512 astronaut (portrait)", astronaut)]
 
 
-def _ms(run, repeat: int = 5) -> tuple[float, int]:
-    found = len(run())  # warm-up (and the models loaded)
-    times = []
+def _timed(old, new, repeat: int = 5) -> tuple[float, int, float, int]:
+    """Medians of ``old`` and ``new``, run in turn (so that a change in the machine's load hits both alike)."""
+    found_old, found_new = len(old()), len(new())  # warm-up (and the models loaded)
+    times: tuple[list[float], list[float]] = ([], [])
     for _ in range(repeat):
-        start = time.perf_counter()
-        run()
-        times.append((time.perf_counter() - start) * 1000)
-    return statistics.median(times), found
+        for run, spent in ((old, times[0]), (new, times[1])):
+            start = time.perf_counter()
+            run()
+            spent.append((time.perf_counter() - start) * 1000)
+    return statistics.median(times[0]), found_old, statistics.median(times[1]), found_new
 
 
 def main() -> None:
     print(f"{'photo':<32} {'old ms':>8} {'faces':>5} {'new ms':>8} {'faces':>5} {'new/old':>8}")
     for name, image in _photos():
-        old_ms, old_found = _ms(lambda image=image: _old_path(image))
-        new_ms, new_found = _ms(lambda image=image: _new_path(image))
+        old_ms, old_found, new_ms, new_found = _timed(lambda image=image: _old_path(image),
+                                                      lambda image=image: _new_path(image))
         print(f"{name:<32} {old_ms:>8.1f} {old_found:>5} {new_ms:>8.1f} {new_found:>5} {new_ms / old_ms:>8.2f}")
     print(f"load average: {', '.join(f'{v:.2f}' for v in os.getloadavg())}")
 

@@ -6,8 +6,9 @@ The whole-image pass (:func:`find_faces <imagetalk.face.landmarks.find_faces>` o
 face, or only faces small beside the picture, a second pass searches a pyramid of overlapping
 192 px tiles with the full-range detector:
 
-* the picture is shrunk (``INTER_AREA``) so that a face of :data:`MIN_FACE_PX` is
-  :data:`TILE_FACE_PX` pixels, about the smallest the detector finds reliably;
+* the picture is shrunk (``INTER_AREA``) so that the smallest face looked for (:data:`MIN_FACE_PX`, or
+  0.8 % of a shorter picture's long side, at least :data:`MIN_FACE_FLOOR_PX`) is :data:`TILE_FACE_PX`
+  pixels, about the smallest the detector finds reliably;
 * each level halves the one below, until the level fits in one tile, so large faces that
   straddle the tiles of a finer level are whole in a coarser one;
 * tiles overlap by a quarter of their side, more than the largest face a level is meant for;
@@ -37,8 +38,11 @@ MIN_IMAGE_SIDE = 64
 #: The whole-image pass runs on a copy no longer than this; the models see 128-192 px anyway,
 #: and a full-size 8000 px letterbox would cost hundreds of megabytes.
 DETECT_MAX_SIDE = 1280
-#: The smallest face (detector box side, pixels of the picture) the tile pass is meant to find.
+#: The smallest face (detector box side, pixels of the picture) the tile pass is meant to find ...
 MIN_FACE_PX = 80
+#: ... or, in a picture shorter than 10,000 px, 0.8 % of its long side, but never under this: so the
+#: 4,096 px copy a 10,000 px photo is loaded as is searched as deep as the photo itself would be.
+MIN_FACE_FLOOR_PX = 32
 #: What :data:`MIN_FACE_PX` becomes in the tiles: the full-range detector found every such face
 #: in our tests at 12 px of its 192 px input and missed some at 10.
 TILE_FACE_PX = 13
@@ -135,9 +139,14 @@ def _detect_tiles(models, level: np.ndarray, back: np.ndarray, out: tuple[list, 
                 scores.append(det.score)
 
 
+def _min_face_px(long_side: int) -> float:
+    """The smallest face the tile pass looks for in a picture ``long_side`` pixels long."""
+    return min(MIN_FACE_PX, max(MIN_FACE_FLOOR_PX, long_side / 125))
+
+
 def _tile_detections(models, base: np.ndarray, factor: int, picture_size: tuple[int, int]) -> list[Detection]:
     """Full-range detections over a pyramid of tiles, merged, in the picture's pixels."""
-    scale = min(1.0, TILE_FACE_PX / MIN_FACE_PX)
+    scale = min(1.0, TILE_FACE_PX / _min_face_px(max(picture_size)))
     size = (max(1, round(picture_size[0] * scale)), max(1, round(picture_size[1] * scale)))
     level, back = _resized(base, factor, size)
     found: tuple[list, list, list] = ([], [], [])
@@ -233,7 +242,7 @@ def list_faces(image: np.ndarray, name: str = "the image") -> tuple[FaceLandmark
     rgb = _to_rgb(image)
     long_side = max(width, height)
     # One chain of fast halvings serves both passes (the slow part on a huge photo).
-    base, factor = _halved(rgb, max(min(1.0, DETECT_MAX_SIDE / long_side), TILE_FACE_PX / MIN_FACE_PX))
+    base, factor = _halved(rgb, max(min(1.0, DETECT_MAX_SIDE / long_side), TILE_FACE_PX / _min_face_px(long_side)))
     faces = _whole_image_pass(base, factor, long_side)
     largest = max((max(f.box_px[2], f.box_px[3]) for f in faces), default=0.0)
     # Only a big picture can hold a face the whole-image pass cannot see (about 15 % of its long side).
