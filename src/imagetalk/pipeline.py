@@ -69,8 +69,7 @@ __all__ = [
 _LAZY = {**dict.fromkeys(("FaceView", "Poser", "pose_at", "output_size", "draw_mask_overlay", "save_faces_preview"),
                          "imagetalk.view"),
          **dict.fromkeys(("Box", "box_of", "move_mask_box", "drag_mask", "mask_folds", "expression_from_vertices",
-                          "parse_points"),
-                         "imagetalk.editing"),
+                          "parse_points"), "imagetalk.editing"),
          "load_talk_mask": "imagetalk.face.mask", "list_faces": "imagetalk.face.search",
          "source_scale": "imagetalk.media.size"}
 __all__ += sorted(_LAZY)
@@ -184,7 +183,7 @@ def read_face(path: str | os.PathLike[str], frame_time_s: float | None = None) -
 
 def fit_face(image: np.ndarray, name: str = "the image", mask_path: str | os.PathLike[str] | None = None,
              box_px: tuple[float, float, float, float] | None = None,
-             points: tuple[tuple[float, float], ...] | None = None, face_index: int = 0) -> Face:
+             points: tuple[tuple[float, float], ...] | None = None, face_index: int = 0, faces=None) -> Face:
     """Fit the Talk Mask: from a saved mask file, a box, four points, or face landmarks.
 
     Parameters
@@ -200,7 +199,9 @@ def fit_face(image: np.ndarray, name: str = "the image", mask_path: str | os.Pat
     points : four (x, y) pairs, optional
         The subject's right eye, left eye, right and left mouth corner, in pixels.
     face_index : int
-        Which face, largest first, when landmarks are used.
+        Which face of ``list_faces`` (largest first, equal sizes left to right), when landmarks are used.
+    faces : tuple of FaceLandmarks, optional
+        ``list_faces(image)``, if already found: the picture is then not searched again.
 
     Raises
     ------
@@ -219,7 +220,7 @@ def fit_face(image: np.ndarray, name: str = "the image", mask_path: str | os.Pat
         return Face(image, fit_to_box(generic, box_px, size))
     if points is not None:
         return Face(image, fit_to_points(generic, *points, size))
-    return Face(image, fit_image(generic, image, face_index, name))
+    return Face(image, fit_image(generic, image, face_index, name, faces))
 
 
 @functools.lru_cache(maxsize=4)

@@ -30,7 +30,8 @@ _EYELID_PAIRS = ((246, 7), (161, 144), (159, 145), (157, 153), (173, 155),
                  (466, 249), (388, 373), (386, 374), (384, 380), (398, 382))
 
 
-def locate_face(image: np.ndarray, face_index: int = 0, name: str = "the image") -> FaceLandmarks:
+def locate_face(image: np.ndarray, face_index: int = 0, name: str = "the image",
+                faces: tuple[FaceLandmarks, ...] | None = None) -> FaceLandmarks:
     """Face landmarks of one face of :func:`~imagetalk.face.search.list_faces`, small faces in big photos included.
 
     Parameters
@@ -41,6 +42,8 @@ def locate_face(image: np.ndarray, face_index: int = 0, name: str = "the image")
         Which face, in ``list_faces``' order: largest box first, equal areas left to right.
     name : str
         How to call the image in error messages.
+    faces : tuple of FaceLandmarks, optional
+        ``list_faces(image)`` if the caller has it already (then it is not searched again).
 
     Returns
     -------
@@ -57,14 +60,15 @@ def locate_face(image: np.ndarray, face_index: int = 0, name: str = "the image")
     SettingsError
         If ``face_index`` asks for a face that is not there.
     """
-    faces = list_faces(image, name)
+    faces = list_faces(image, name) if faces is None else faces
     if not 0 <= face_index < len(faces):
         raise SettingsError(f"--face {face_index} asked for, but only {len(faces)} face(s) found in {name!r}; "
                             f"use 0 to {len(faces) - 1} (see 'imagetalk faces IMAGE')")
     return faces[face_index]
 
 
-def fit_image(mask: TalkMask, image: np.ndarray, face_index: int = 0, name: str = "the image") -> FittedMask:
+def fit_image(mask: TalkMask, image: np.ndarray, face_index: int = 0, name: str = "the image",
+              faces: tuple[FaceLandmarks, ...] | None = None) -> FittedMask:
     """Automatic fitting: find the face's landmarks and fit the mask to them.
 
     Parameters
@@ -75,6 +79,8 @@ def fit_image(mask: TalkMask, image: np.ndarray, face_index: int = 0, name: str 
         Which face, largest first.
     name : str
         How to call the image in error messages.
+    faces : tuple of FaceLandmarks, optional
+        As for :func:`locate_face`.
 
     Returns
     -------
@@ -85,7 +91,7 @@ def fit_image(mask: TalkMask, image: np.ndarray, face_index: int = 0, name: str 
     ImageInputError, FaceNotFoundError, SettingsError
         As :func:`locate_face`.
     """
-    landmarks = locate_face(image, face_index, name)
+    landmarks = locate_face(image, face_index, name, faces)
     return fit_to_landmarks(mask, landmarks, (image.shape[1], image.shape[0]))
 
 

@@ -235,10 +235,20 @@ def list_faces(image: np.ndarray, name: str = "the image") -> tuple[FaceLandmark
     Traceback (most recent call last):
     FaceNotFoundError: no face found in 'the image'; ...
     """
+    height, width = image.shape[:2]
+    _check_image_size((width, height))
+    faces = _search(image)
+    if not faces:
+        raise FaceNotFoundError(f"no face found in {name!r}; fit the mask by hand with --box X,Y,W,H, "
+                                "--points with the eyes and mouth corners, or --mask MASK.json")
+    return order_faces(faces)
+
+
+def _search(image: np.ndarray) -> list[FaceLandmarks]:
+    """Both passes; the faces in no particular order."""
     from imagetalk.face.prepare import _to_rgb
 
     height, width = image.shape[:2]
-    _check_image_size((width, height))
     rgb = _to_rgb(image)
     long_side = max(width, height)
     # One chain of fast halvings serves both passes (the slow part on a huge photo).
@@ -248,7 +258,4 @@ def list_faces(image: np.ndarray, name: str = "the image") -> tuple[FaceLandmark
     # Only a big picture can hold a face the whole-image pass cannot see (about 15 % of its long side).
     if largest < SMALL_FACE_FRACTION * long_side and 0.15 * long_side > MIN_FACE_PX:
         faces += _tile_pass(rgb, base, factor, faces)
-    if not faces:
-        raise FaceNotFoundError(f"no face found in {name!r}; fit the mask by hand with --box X,Y,W,H, "
-                                "--points with the eyes and mouth corners, or --mask MASK.json")
-    return order_faces(faces)
+    return faces

@@ -32,8 +32,9 @@ def without_path(message: str, path: Path, name: str) -> str:
     return message.replace(repr(str(path)), name).replace(str(path), name)
 
 
-def decode_face(data: bytes, max_side: int) -> pipeline.Face:
-    """The uploaded picture, recognized by its content, decoded and fitted with the Talk Mask.
+def decode_face(data: bytes, max_side: int) -> tuple[pipeline.Face, list[dict]]:
+    """The uploaded picture, recognized by its content, decoded and fitted with the Talk Mask (its largest
+    face), and every face found in it (see :func:`face_boxes`).
 
     Raises
     ------
@@ -55,18 +56,14 @@ def decode_face(data: bytes, max_side: int) -> pipeline.Face:
             if max(image.shape[:2]) > max_side:
                 raise WebError(413, f"the image is {image.shape[1]}x{image.shape[0]} pixels; the limit is "
                                f"{max_side} pixels a side")
-            return pipeline.fit_face(image, "the uploaded image")
+            faces = pipeline.list_faces(image, "the uploaded image")
+            return pipeline.fit_face(image, "the uploaded image", faces=faces), face_boxes(faces)
         except ImageTalkError as error:
             raise WebError(400, without_path(str(error), path, "the uploaded image")) from None
 
 
-def face_boxes(image: np.ndarray) -> list[dict]:
-    """Every face in the picture as the page draws them: ``{"index", "box": [x, y, w, h], "score"}``, in
-    ``--face`` order; empty if none is found (the mask was then placed some other way)."""
-    try:
-        faces = pipeline.list_faces(image)
-    except ImageTalkError:
-        return []
+def face_boxes(faces) -> list[dict]:
+    """The faces of ``pipeline.list_faces`` as the page draws them: ``{"index", "box": [x, y, w, h], "score"}``."""
     return [{"index": i, "box": [round(v, 1) for v in face.box_px], "score": round(face.score, 3)}
             for i, face in enumerate(faces)]
 

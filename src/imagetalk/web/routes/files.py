@@ -12,7 +12,7 @@ from imagetalk.web.models import CHOICES, MAX_TEXT_CHARS, FaceRequest
 from imagetalk.web.routes.expressions import expression_names
 from imagetalk.web.routes.mask import mask_json
 from imagetalk.web.state import SessionDep, StateDep, WebError, generic_mask
-from imagetalk.web.uploads import decode_face, face_boxes, png, read_limited
+from imagetalk.web.uploads import decode_face, png, read_limited
 
 __all__ = ["router"]
 
@@ -44,9 +44,9 @@ def upload_face(state: StateDep, file: Annotated[UploadFile, File()]):
     """A new session for the uploaded face: its size, the fitted mask (the largest face), the expressions to
     edit, and every face found (``faces``: index, box, score), to choose another with ``POST /s/{id}/face``."""
     limits = state.settings
-    face = decode_face(read_limited(file, limits.max_upload_bytes, "image"), limits.max_image_side)
+    face, faces = decode_face(read_limited(file, limits.max_upload_bytes, "image"), limits.max_image_side)
     session = state.sessions.create(face, png(face.image))
-    session.faces = face_boxes(face.image)
+    session.faces = faces
     height, width = face.image.shape[:2]
     return {"session": session.id, "width": width, "height": height, "mask": mask_json(session),
             "expressions": expression_names(session), "faces": session.faces}
