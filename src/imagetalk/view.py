@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -22,13 +24,13 @@ from imagetalk.animate.visemes import SHAPES
 from imagetalk.errors import TimelineFileError
 from imagetalk.face.mask import expression_to_image, load_expressions, load_talk_mask
 from imagetalk.settings import FRAMINGS
-from imagetalk.types import ExpressionPool, Face, Timeline
+from imagetalk.types import ExpressionPool, Face, FaceLandmarks, Timeline
 
 if TYPE_CHECKING:
     from imagetalk.render.face import FaceRenderer
 
 __all__ = ["FaceView", "Poser", "pose_at", "output_size", "draw_mask_overlay", "FRAMINGS", "frame_box",
-           "default_framing", "framed", "framing_of"]
+           "default_framing", "framed", "framing_of", "save_faces_preview"]
 
 _MAX_DEFAULT_SIDE = 1920
 #: Each crop in face heights (the fitted face oval's box): (height, width / height, top above the oval's top).
@@ -275,3 +277,21 @@ def draw_mask_overlay(frame: np.ndarray, vertices_px: np.ndarray, view: FaceView
     scale = np.array([width / (x1 - x0), height / (y1 - y0)])
     return draw_mesh(frame, (vertices_px - (x0, y0) + 0.5) * scale - 0.5, view.face.mask.triangles,
                      fixed=~view.poser.moving, supersample=False)
+
+
+def save_faces_preview(image: np.ndarray, faces: Sequence[FaceLandmarks], path: str | os.PathLike[str]) -> None:
+    """Draw each face's box with its number (what ``--face`` takes) over ``image``; write it as PNG, atomically.
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8 array
+        The picture the faces were found in.
+    faces : sequence of FaceLandmarks
+        In the order of ``pipeline.list_faces``.
+    path : path-like
+        The PNG to write; nothing is left under this name if writing fails.
+    """
+    from imagetalk.media.image import write_png
+    from imagetalk.render.overlay import draw_boxes
+
+    write_png(path, draw_boxes(image, [face.box_px for face in faces]))
