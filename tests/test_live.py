@@ -241,7 +241,7 @@ def test_typing_backspace_paste_and_enter(face_path):
 @needs_pygame
 def test_bad_text_is_shown_not_fatal(face_path):
     with live.LivePlayer([face_path], STILL, headless=True, threaded=False, warm=False, audio=False) as player:
-        player.say("hello")  # espeak's front end refuses text with no Chinese
+        player.say("★☺")  # the front end refuses text with nothing speakable
         player.step()
         player.step()
         assert player.stats().utterances == 0

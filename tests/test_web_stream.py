@@ -169,7 +169,7 @@ def test_one_speak_route_whole_and_streamed_give_the_same_frames(client, sid, mo
     ({"text": "字" * 2001, "voice": "espeak"}, 422, "text"),
     ({"text": "你好", "voice": "espeak", "emotion": "bored"}, 400, "emotion"),
     ({"text": "你好", "voice": "espeak", "whole": "perhaps"}, 422, "whole"),
-    ({"text": "abc", "voice": "espeak"}, 400, ""),
+    ({"text": "★☺♪", "voice": "espeak"}, 400, ""),
 ])
 def test_errors_before_the_first_part_are_one_line_json(client, sid, body, status, words):
     response = client.post(f"/api/s/{sid}/speak", json=body)
@@ -306,8 +306,8 @@ def test_preparing_refuses_what_speaking_refuses(client, sid):
     assert client.post(f"/api/s/{sid}/speak/prepare", json={"text": "你好", "rate": 9}).status_code == 422
     assert client.post("/api/s/nobody/speak/prepare", json={"text": "你好"}).status_code == 404
     # Text the voice cannot say is not an error until Speak, which shows it.
-    assert client.post(f"/api/s/{sid}/speak/prepare", json={"text": "hello", "voice": "espeak"}).status_code == 204
-    refused = client.post(f"/api/s/{sid}/speak", json={"text": "hello", "voice": "espeak"})
+    assert client.post(f"/api/s/{sid}/speak/prepare", json={"text": "★☺", "voice": "espeak"}).status_code == 204
+    refused = client.post(f"/api/s/{sid}/speak", json={"text": "★☺", "voice": "espeak"})
     assert refused.status_code == 400 and "Chinese" in refused.json()["error"]
 
 

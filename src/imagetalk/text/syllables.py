@@ -405,7 +405,7 @@ def _generate(
     if not any_items:
         shown = text.strip()
         shown = shown if len(shown) <= 30 else shown[:27] + "..."
-        raise TextInputError(f"nothing speakable in {shown!r}; type Chinese characters or capital letters")
+        raise TextInputError(f"nothing speakable in {shown!r}; type Chinese characters or English words")
 
 
 def to_items(text: str | bytes, *, encoding: str | None = None, g2pm: bool = True) -> tuple[Item, ...]:
