@@ -121,8 +121,8 @@ def test_say_face_1_animates_the_second_face_only(group_photo, tmp_path, capsys)
     av = pytest.importorskip("av")
     path, (big, small) = group_photo
     out = tmp_path / "second.mp4"
-    code, _, err = run(["say", str(path), "你好", "--face", "1", "--frame", "full", "--voice", "espeak", "--size", "480", "--quiet",
-                        "-o", str(out)], capsys)
+    code, _, err = run(["say", str(path), "你好", "--face", "1", "--frame", "full", "--voice", "espeak", "--size",
+                        "480", "--quiet", "-o", str(out)], capsys)
     assert code == 0, err
     with av.open(str(out)) as container:
         frames = np.stack([f.to_ndarray(format="rgb24").astype(np.float32) for f in container.decode(video=0)])
