@@ -86,3 +86,25 @@ def serving():
             thread.join(10)
 
     return run
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """Debian's headless Chromium driven by Playwright (never a downloaded browser), WebGL in software."""
+    import shutil
+
+    sync_api = pytest.importorskip("playwright.sync_api")
+    chromium = "/usr/bin/chromium"
+    if not Path(chromium).exists() and not shutil.which("chromium"):
+        pytest.skip("Chromium is not installed (apt-get install -y chromium)")
+    args = ["--no-sandbox", "--disable-background-networking", "--disable-component-update", "--disable-sync",
+            "--no-first-run", "--autoplay-policy=no-user-gesture-required",
+            # WebGL without a GPU: Chromium's software rasterizer.
+            "--enable-unsafe-swiftshader", "--use-angle=swiftshader"]
+    with sync_api.sync_playwright() as playwright:
+        try:
+            instance = playwright.chromium.launch(executable_path=chromium, args=args)
+        except sync_api.Error as error:
+            pytest.skip(f"Chromium does not start here: {str(error).splitlines()[0]}")
+        yield instance
+        instance.close()

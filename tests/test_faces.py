@@ -7,8 +7,6 @@ Grace Hopper), shrunk and pasted into big grey canvases with a little noise, so 
 from __future__ import annotations
 
 import json
-import shutil
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -224,19 +222,14 @@ def test_the_web_app_lists_the_faces_and_refits_the_one_clicked(client, group_ph
 
 
 @pytest.mark.slow
-def test_the_page_numbers_the_faces_and_a_click_refits(group_photo, serving):
+def test_the_page_numbers_the_faces_and_a_click_refits(group_photo, serving, browser):
     """In Chromium: the boxes are drawn over the picture with their numbers, and a click on one moves the mask."""
-    sync_api = pytest.importorskip("playwright.sync_api")
     from imagetalk.web.app import create_app
 
-    chromium = shutil.which("chromium") or "/usr/bin/chromium"
-    if not Path(chromium).exists():
-        pytest.skip("Chromium is not installed")
     path, (_big, small) = group_photo
-    with serving(create_app()) as url, sync_api.sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=chromium, args=["--no-sandbox", "--use-angle=swiftshader",
-                                                                             "--enable-unsafe-swiftshader"])
-        page = browser.new_page(viewport={"width": 1280, "height": 900})
+    with serving(create_app()) as url:
+        context = browser.new_context(viewport={"width": 1280, "height": 900})
+        page = context.new_page()
         errors: list[str] = []
         page.on("pageerror", lambda error: errors.append(str(error)))
         page.goto(url + "/")
@@ -247,7 +240,7 @@ def test_the_page_numbers_the_faces_and_a_click_refits(group_photo, serving):
         page.click(".face-choice >> nth=1")
         page.wait_for_selector(".face-choice.chosen[data-index='1']", timeout=30000)
         box = page.evaluate("() => window.imagetalk.box")
-        browser.close()
+        context.close()
     assert not errors, errors
     assert box is not None
     centre = np.array([box[0] + box[2] / 2, box[1] + box[3] / 2])

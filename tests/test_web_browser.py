@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
 import time
 from pathlib import Path
 
@@ -26,15 +25,10 @@ from imagetalk.web.app import create_app, warm_up  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
-CHROMIUM = "/usr/bin/chromium"
 # Screenshots for a person to look at go to the test output, never into the sources
 # (docs/web_*.png are copies chosen by hand).
 SHOTS = Path(os.environ.get("IMAGETALK_TEST_OUTPUT", Path(__file__).resolve().parents[1] / "test-output"))
 MASK = load_talk_mask()
-ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-component-update", "--disable-sync",
-        "--no-first-run", "--autoplay-policy=no-user-gesture-required",
-        # WebGL without a GPU: Chromium's software rasterizer.
-        "--enable-unsafe-swiftshader", "--use-angle=swiftshader"]
 
 
 def _shot(name: str) -> Path:
@@ -48,19 +42,6 @@ def server(serving):
     warm_up(app, ("espeak",))
     with serving(app) as url:
         yield url, app
-
-
-@pytest.fixture(scope="module")
-def browser():
-    if not Path(CHROMIUM).exists() and not shutil.which("chromium"):
-        pytest.skip("Chromium is not installed (apt-get install -y chromium)")
-    with sync_api.sync_playwright() as playwright:
-        try:
-            instance = playwright.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        except sync_api.Error as error:
-            pytest.skip(f"Chromium does not start here: {str(error).splitlines()[0]}")
-        yield instance
-        instance.close()
 
 
 @pytest.fixture()
