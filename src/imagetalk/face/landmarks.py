@@ -33,6 +33,7 @@ import os
 import sys
 import threading
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
 
 import cv2
@@ -94,17 +95,21 @@ class FaceMeshModels:
     Parameters
     ----------
     num_threads : int, optional
-        CPU threads for each interpreter.
+        CPU threads for each interpreter; by default two, or one on a one-core machine.
     """
 
     def __init__(self, num_threads: int | None = None) -> None:
-        self._num_threads = num_threads
+        # Two threads nearly halve every model's run on a 2-core machine (full-range detector 3.9 -> 2.1 ms,
+        # mesh 1.45 -> 0.8 ms); the models are too small to gain much from more.
+        self._num_threads = num_threads or max(1, min(2, os.cpu_count() or 1))
         self._detectors: dict[str, tuple[Interpreter, np.ndarray]] = {}
+        # Single-threaded detectors for detect_many, loaded on first use.
+        self._workers: dict[str, list[tuple[Interpreter, np.ndarray]]] = {}
         self._mesh = self._interpreter("face_landmark.tflite")
 
-    def _interpreter(self, name: str) -> Interpreter:
+    def _interpreter(self, name: str, threads: int | None = None) -> Interpreter:
         with _quiet_stderr():
-            it = Interpreter(model_content=_read_model(name), num_threads=self._num_threads)
+            it = Interpreter(model_content=_read_model(name), num_threads=threads or self._num_threads)
             it.allocate_tensors()
         return it
 
@@ -133,26 +138,41 @@ class FaceMeshModels:
             Best score first.
         """
         spec = FULL_RANGE if full_range else SHORT_RANGE
-        interp, anchors = self._detector(spec)
-        size = spec.input_size
-        h, w = image_rgb.shape[:2]
-        # Letterbox to a square, as mediapipe does (keep_aspect_ratio), so faces
-        # keep their shape; the padding is cut off again when mapping back.
-        side = max(h, w)
-        top, left = (side - h) // 2, (side - w) // 2
-        square = cv2.copyMakeBorder(
-            image_rgb, top, side - h - top, left, side - w - left, cv2.BORDER_CONSTANT, value=(0, 0, 0)
-        )
-        # INTER_AREA when shrinking: bilinear would alias thin lines in big images.
-        interp_flag = cv2.INTER_AREA if side > size else cv2.INTER_LINEAR
-        small = cv2.resize(square, (size, size), interpolation=interp_flag)
-        tensor = (small.astype(np.float32) / 127.5 - 1.0)[None]
-        interp.set_tensor(interp.get_input_details()[0]["index"], tensor)
-        interp.invoke()
-        outs = [interp.get_tensor(d["index"])[0] for d in interp.get_output_details()]
-        raw = next(o for o in outs if o.shape[-1] == 16).astype(np.float64)
-        logits = next(o for o in outs if o.shape[-1] == 1)[:, 0].astype(np.float64)
-        return _decode(raw, logits, anchors, spec, side, left, top)
+        return _run_detector(*self._detector(spec), spec, image_rgb)
+
+    def detect_many(self, images: list[np.ndarray], full_range: bool = False) -> list[list[Detection]]:
+        """:meth:`detect` on each image, shared out between two interpreters in two threads.
+
+        The multi-scale search runs the detector on some 85 tiles of a big photo. One interpreter with
+        two threads syncs the two at every layer of a small model, which a busy machine punishes; two
+        single-threaded interpreters on alternate tiles do not wait for each other (the runtime lets
+        go of the GIL while it runs).
+
+        Parameters
+        ----------
+        images : list of (H, W, 3) uint8 arrays
+        full_range : bool
+            As for :meth:`detect`.
+
+        Returns
+        -------
+        list of list of Detection
+            One list per image, in the order given.
+        """
+        spec = FULL_RANGE if full_range else SHORT_RANGE
+        if spec.file not in self._workers:
+            self._workers[spec.file] = [(self._interpreter(spec.file, threads=1), _anchors(spec))
+                                        for _ in range(max(1, min(2, os.cpu_count() or 1)))]
+        workers = self._workers[spec.file]
+        found: list[list[Detection]] = [[] for _ in images]
+
+        def work(k: int) -> None:
+            for i in range(k, len(images), len(workers)):
+                found[i] = _run_detector(*workers[k], spec, images[i])
+
+        with ThreadPoolExecutor(len(workers)) as pool:
+            list(pool.map(work, range(len(workers))))
+        return found
 
     # ------------------------------------------------------------------ landmarks
 
@@ -296,6 +316,32 @@ class FaceMeshModels:
             if presence2 >= MIN_PRESENCE:
                 pts, presence = pts2, presence2
         return FaceLandmarks(points_px=pts[:, :2].copy(), score=presence, box_px=tuple(float(v) for v in det.box_px))
+
+
+def _run_detector(interp: Interpreter, anchors: np.ndarray, spec: _DetectorSpec, image_rgb: np.ndarray
+                  ) -> list[Detection]:
+    """One BlazeFace run on ``image_rgb``, letterboxed to the model's square input (see ``detect``)."""
+    size = spec.input_size
+    h, w = image_rgb.shape[:2]
+    # Letterbox to a square, as mediapipe does (keep_aspect_ratio), so faces keep their shape; the
+    # padding is cut off again when mapping back. A tile of the input's size needs neither.
+    side = max(h, w)
+    top, left = (side - h) // 2, (side - w) // 2
+    small = image_rgb
+    if (h, w) != (size, size):
+        square = cv2.copyMakeBorder(
+            image_rgb, top, side - h - top, left, side - w - left, cv2.BORDER_CONSTANT, value=(0, 0, 0)
+        )
+        # INTER_AREA when shrinking: bilinear would alias thin lines in big images.
+        interp_flag = cv2.INTER_AREA if side > size else cv2.INTER_LINEAR
+        small = cv2.resize(square, (size, size), interpolation=interp_flag)
+    tensor = (small.astype(np.float32) / 127.5 - 1.0)[None]
+    interp.set_tensor(interp.get_input_details()[0]["index"], tensor)
+    interp.invoke()
+    outs = [interp.get_tensor(d["index"])[0] for d in interp.get_output_details()]
+    raw = next(o for o in outs if o.shape[-1] == 16).astype(np.float64)
+    logits = next(o for o in outs if o.shape[-1] == 1)[:, 0].astype(np.float64)
+    return _decode(raw, logits, anchors, spec, side, left, top)
 
 
 _models: FaceMeshModels | None = None

@@ -122,21 +122,16 @@ def _starts(length: int) -> list[int]:
     return starts + [length - _TILE]
 
 
-def _detect_tiles(models, level: np.ndarray, back: np.ndarray, out: tuple[list, list, list]) -> None:
-    """Full-range detections in every tile of one level, appended to ``out`` in the picture's pixels."""
-    boxes, keypoints, scores = out
+def _tiles(level: np.ndarray, back: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The tiles of one level worth searching, each with its corner in the level and the scale back to the picture."""
+    tiles = []
     for top in _starts(level.shape[0]):
         for left in _starts(level.shape[1]):
             tile = level[top:top + _TILE, left:left + _TILE]
             # Sky, walls and studio backdrops hold no face: a glance at every fourth pixel skips them.
-            if tile[::4, ::4].std() < _FLAT:
-                continue
-            corner = np.array([left, top], dtype=np.float64)
-            for det in models.detect(tile, full_range=True):
-                x0y0 = (det.box_px[:2] + corner) * back
-                boxes.append([*x0y0, *(x0y0 + det.box_px[2:] * back)])
-                keypoints.append((det.keypoints_px + corner) * back)
-                scores.append(det.score)
+            if tile[::4, ::4].std() >= _FLAT:
+                tiles.append((tile, np.array([left, top], dtype=np.float64), back))
+    return tiles
 
 
 def _min_face_px(long_side: int) -> float:
@@ -149,16 +144,24 @@ def _tile_detections(models, base: np.ndarray, factor: int, picture_size: tuple[
     scale = min(1.0, TILE_FACE_PX / _min_face_px(max(picture_size)))
     size = (max(1, round(picture_size[0] * scale)), max(1, round(picture_size[1] * scale)))
     level, back = _resized(base, factor, size)
-    found: tuple[list, list, list] = ([], [], [])
+    tiles = []
     while True:
-        _detect_tiles(models, level, back, found)
+        tiles += _tiles(level, back)
         h, w = level.shape[:2]
         if max(h, w) <= _TILE or min(h, w) < 2:
             break
         # Each level halves the one below: a face too big for a finer level's tiles is whole in a coarser one.
         level = cv2.resize(level[: h - h % 2, : w - w % 2], (w // 2, h // 2), interpolation=cv2.INTER_AREA)
         back = back * 2
-    boxes, keypoints, scores = found
+    # All levels' tiles in one batch, so that both of the detector's threads stay busy to the end.
+    boxes, keypoints, scores = [], [], []
+    found = models.detect_many([tile for tile, _, _ in tiles], full_range=True)
+    for (_tile, corner, scale), dets in zip(tiles, found, strict=True):
+        for det in dets:
+            x0y0 = (det.box_px[:2] + corner) * scale
+            boxes.append([*x0y0, *(x0y0 + det.box_px[2:] * scale)])
+            keypoints.append((det.keypoints_px + corner) * scale)
+            scores.append(det.score)
     if not scores:
         return []
     merged = _weighted_nms(np.array(boxes), np.array(keypoints), np.array(scores), 0.3)
