@@ -324,24 +324,35 @@ def _run_detector(interp: Interpreter, anchors: np.ndarray, spec: _DetectorSpec,
     size = spec.input_size
     h, w = image_rgb.shape[:2]
     # Letterbox to a square, as mediapipe does (keep_aspect_ratio), so faces keep their shape; the
-    # padding is cut off again when mapping back. A tile of the input's size needs neither.
+    # padding is cut off again when mapping back.
     side = max(h, w)
+    to_input = np.array([1.0, 1.0])
+    if side > size:
+        # A big image is shrunk first and padded after: the same input but for the edge row, without
+        # a full-size square (11 MB for a 1920 px one). INTER_AREA: bilinear would alias thin lines.
+        fit = (max(1, round(w * size / side)), max(1, round(h * size / side)))
+        image_rgb = cv2.resize(image_rgb, fit, interpolation=cv2.INTER_AREA)
+        to_input = np.array([fit[0] / w, fit[1] / h])
+        h, w, side = fit[1], fit[0], size
     top, left = (side - h) // 2, (side - w) // 2
     small = image_rgb
     if (h, w) != (size, size):
-        square = cv2.copyMakeBorder(
+        small = cv2.copyMakeBorder(
             image_rgb, top, side - h - top, left, side - w - left, cv2.BORDER_CONSTANT, value=(0, 0, 0)
         )
-        # INTER_AREA when shrinking: bilinear would alias thin lines in big images.
-        interp_flag = cv2.INTER_AREA if side > size else cv2.INTER_LINEAR
-        small = cv2.resize(square, (size, size), interpolation=interp_flag)
+        if side != size:
+            small = cv2.resize(small, (size, size), interpolation=cv2.INTER_LINEAR)
     tensor = (small.astype(np.float32) / 127.5 - 1.0)[None]
     interp.set_tensor(interp.get_input_details()[0]["index"], tensor)
     interp.invoke()
     outs = [interp.get_tensor(d["index"])[0] for d in interp.get_output_details()]
     raw = next(o for o in outs if o.shape[-1] == 16).astype(np.float64)
     logits = next(o for o in outs if o.shape[-1] == 1)[:, 0].astype(np.float64)
-    return _decode(raw, logits, anchors, spec, side, left, top)
+    found = _decode(raw, logits, anchors, spec, side, left, top)
+    if (to_input == 1.0).all():
+        return found
+    return [Detection(box_px=det.box_px / np.tile(to_input, 2), keypoints_px=det.keypoints_px / to_input,
+                      score=det.score) for det in found]
 
 
 _models: FaceMeshModels | None = None

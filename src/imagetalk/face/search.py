@@ -92,7 +92,11 @@ def _halved(image: np.ndarray, scale: float) -> tuple[np.ndarray, int]:
 
 
 def _resized(base: np.ndarray, factor: int, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """``base`` (the picture shrunk ``factor`` times) at ``size``, and the per-axis scale back to the picture."""
+    """``base`` (the picture shrunk ``factor`` times) at ``size``, and the per-axis scale back to the picture.
+
+    INTER_AREA even where a bilinear shrink would be 15 ms quicker: on the first tile level that lost
+    an 80 px face in a grey 10,000 px photo.
+    """
     if (base.shape[1], base.shape[0]) != size:
         base_size = np.array([base.shape[1], base.shape[0]], dtype=np.float64)
         base = cv2.resize(base, size, interpolation=cv2.INTER_AREA)
@@ -105,6 +109,12 @@ def _whole_image_pass(base: np.ndarray, factor: int, long_side: int) -> list[Fac
     from imagetalk.face.landmarks import find_faces
 
     scale = min(1.0, DETECT_MAX_SIDE / long_side) * factor
+    if 0.5 < scale <= 0.55:
+        # A copy up to 10 % smaller sees the same faces (the detectors see 128-192 px of it), and an
+        # exact halving is about ten times quicker than INTER_AREA by an odd factor.
+        half, k = _halved(base, 0.5)
+        if k == 2:
+            base, factor, scale = half, 2 * factor, 1.0
     size = (max(1, round(base.shape[1] * scale)), max(1, round(base.shape[0] * scale)))
     small, back = _resized(base, factor, size) if scale < 1.0 else (base, np.array([factor, factor], float))
     return [FaceLandmarks(points_px=face.points_px * back, score=face.score,
