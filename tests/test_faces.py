@@ -181,6 +181,28 @@ def test_an_80_px_face_in_a_10000_px_photo(astronaut):
     assert _near(face.box_px, truth), (face.box_px, truth)
 
 
+def test_a_grey_small_face_in_a_10000_px_photo(astronaut):
+    canvas = _canvas(10000, 4000, seed=3)
+    truth = _paste(canvas, astronaut, 120, (2500, 2200))
+    grey = cv2.cvtColor(canvas, cv2.COLOR_RGB2GRAY)
+    (face,) = search.list_faces(grey)
+    assert _near(face.box_px, truth), (face.box_px, truth)
+
+
+def test_tiles_in_a_batch_give_what_one_at_a_time_gives(astronaut):
+    from imagetalk.face.landmarks import get_models
+
+    models = get_models()
+    small = cv2.resize(astronaut, (192, 192), interpolation=cv2.INTER_AREA)
+    tiles = [small, np.full((192, 192, 3), 128, np.uint8), small[::-1].copy(), astronaut[:300, 100:400]]
+    batch = models.detect_many(tiles, full_range=True)
+    assert [len(dets) for dets in batch] == [len(models.detect(t, full_range=True)) for t in tiles]
+    assert batch[0] and not batch[1]
+    for dets, tile in zip(batch, tiles, strict=True):
+        for got, want in zip(dets, models.detect(tile, full_range=True), strict=True):
+            np.testing.assert_allclose(got.box_px, want.box_px, atol=1e-4)
+
+
 def test_an_ordinary_photo_never_searches_tiles(astronaut, monkeypatch):
     def refuse(*_args):
         raise AssertionError("the tile pass ran on an ordinary photo")
