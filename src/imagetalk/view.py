@@ -157,8 +157,13 @@ def frame_box(face: Face, framing: str | None = None) -> tuple[int, int, int, in
 
 
 def framing_of(face: Face, crop_px: tuple[int, int, int, int]) -> str:
-    """The name of the framing whose crop is ``crop_px`` (``"crop"`` for one made by hand)."""
-    return next((name for name in FRAMINGS if frame_box(face, name) == tuple(crop_px)), "crop")
+    """The name of the framing whose crop is ``crop_px`` (``"crop"`` for one made by hand).
+
+    A crop that is the whole image is ``"full"``, even where a tighter framing, cut to a small image, is the
+    whole image too.
+    """
+    names = sorted(FRAMINGS, key=lambda name: name != "full")
+    return next((name for name in names if frame_box(face, name) == tuple(crop_px)), "crop")
 
 
 def framed(face: Face, timeline: Timeline, framing: str | None) -> Timeline:
