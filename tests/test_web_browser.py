@@ -334,3 +334,28 @@ def test_a_tall_portrait_is_framed_and_can_be_shown_whole(page, server, tmp_path
     page.wait_for_function("() => window.imagetalk.crop[2] - window.imagetalk.crop[0] === "
                            "window.imagetalk.crop[3] - window.imagetalk.crop[1]", timeout=10000)
     assert page.evaluate("() => window.imagetalk.frames > 0")
+
+
+def _overlay_ink(page) -> int:
+    """How many pixels of the mask overlay canvas are drawn on."""
+    return page.evaluate("""() => { const c = document.getElementById('overlay');
+        const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+        let n = 0; for (let i = 3; i < d.length; i += 4) n += d[i] > 0; return n; }""")
+
+
+def test_the_mesh_is_a_tool_for_editing_not_drawn_over_a_speaking_face(page):
+    assert not page.is_checked("#show-mask"), "the mesh is off when a face is loaded"
+    time.sleep(0.3)
+    assert _overlay_ink(page) == 0
+    page.check("#show-mask")
+    time.sleep(0.3)
+    assert _overlay_ink(page) > 1000, "asked for, the mesh is drawn over the still face"
+    page.select_option("#voice", "espeak")
+    page.fill("#text", "八百標兵奔北坡，炮兵並排北邊跑。")
+    page.press("#text", "Enter")
+    page.wait_for_function("() => window.imagetalk.speaking", timeout=30000)
+    time.sleep(0.2)
+    assert _overlay_ink(page) == 0, "never over a face that speaks"
+    page.wait_for_function("() => !window.imagetalk.speaking", timeout=30000)
+    time.sleep(0.5)
+    assert _overlay_ink(page) > 1000, "and back once it is silent"

@@ -63,7 +63,7 @@ function build(info) {
   const parts = { info, sound, motion, mouth };
   parts.preparer = new Preparer({
     text: () => $("text").value, busy: () => parts.speaker.making(), maxText: info.max_text });
-  parts.editor = new Editor({ info, onChange: afterChange });
+  parts.editor = new Editor({ info, onChange: afterChange, speaking: () => parts.speaker?.speaking ?? false });
   parts.speaker = new Speaker({
     sound, motion, mouth, lastDrawn: () => parts.stage.lastDrawn(),
     onSpeak: () => parts.preparer.cancel(),

@@ -9,8 +9,8 @@ import { $, clearError, download, say } from "./ui.js";
 
 export class Editor {
   // `info`: the server's /api/info (triangles, movable); `onChange()`: the mask or the pool changed.
-  constructor({ info, onChange }) {
-    this.info = info; this.onChange = onChange;
+  constructor({ info, onChange, speaking = () => false }) {
+    this.info = info; this.onChange = onChange; this.speaking = speaking;
     this.sid = null; this.scale = 1; this.origin = [0, 0]; // the face; its image pixels to CSS pixels from `origin`
     this.frames = null; this.frame = "full"; // each framing's crop, and the default one (from the server)
     this.neutral = null; this.box = null; this.angle = 0; this.undo = 0; // the mask as the server has it
@@ -158,7 +158,9 @@ export class Editor {
     const X = (x) => (x - ox) * s, Y = (y) => (y - oy) * s; // image pixels to the overlay's
     ctx.clearRect(0, 0, canvas.width, canvas.height);
     const editingMask = $("edit-mask").checked && !this.expr;
-    if (!$("show-mask").checked && !editingMask && !this.expr) return;
+    // The mesh is a tool for editing: it is shown while the mask or a key frame is edited, never over a
+    // face that speaks.
+    if (!editingMask && !this.expr && (!$("show-mask").checked || this.speaking())) return;
     const v = this.expr ? pos : base, movable = this.info.movable;
     ctx.lineWidth = 1; ctx.strokeStyle = "rgba(120,255,160,0.55)"; ctx.beginPath();
     for (const [a, b, c] of this.info.triangles) {
