@@ -207,7 +207,7 @@ def best_lag_correlation(gap: np.ndarray, envelope: np.ndarray, fps: float,
         a = g[k:] if k >= 0 else g[:k]
         b = e[:n - k] if k >= 0 else e[-k:]
         ok = np.isfinite(a) & np.isfinite(b)
-        if ok.sum() < 3 or np.std(a[ok]) == 0 or np.std(b[ok]) == 0:
+        if ok.sum() < 3 or np.ptp(a[ok]) == 0 or np.ptp(b[ok]) == 0:
             continue
         c = float(np.corrcoef(a[ok], b[ok])[0, 1])
         if math.isnan(best[0]) or c > best[0]:
