@@ -108,3 +108,27 @@ def browser():
             pytest.skip(f"Chromium does not start here: {str(error).splitlines()[0]}")
         yield instance
         instance.close()
+
+
+@pytest.fixture()
+def open_page(browser):
+    """``with open_page(url) as page: ...``: a fresh page of the web app, ready for a face.
+
+    Any script error on the page fails the test once the block ends.
+    """
+
+    @contextlib.contextmanager
+    def opened(url: str):
+        context = browser.new_context(viewport={"width": 1280, "height": 900})
+        page = context.new_page()
+        errors: list[str] = []
+        page.on("pageerror", lambda error: errors.append(str(error)))
+        try:
+            page.goto(url + "/")
+            page.wait_for_function("() => window.imagetalk.ready === true", timeout=60000)
+            yield page
+        finally:
+            context.close()
+        assert not errors, errors
+
+    return opened

@@ -244,26 +244,18 @@ def test_the_web_app_lists_the_faces_and_refits_the_one_clicked(client, group_ph
 
 
 @pytest.mark.slow
-def test_the_page_numbers_the_faces_and_a_click_refits(group_photo, serving, browser):
+def test_the_page_numbers_the_faces_and_a_click_refits(group_photo, serving, open_page):
     """In Chromium: the boxes are drawn over the picture with their numbers, and a click on one moves the mask."""
     from imagetalk.web.app import create_app
 
     path, (_big, small) = group_photo
-    with serving(create_app()) as url:
-        context = browser.new_context(viewport={"width": 1280, "height": 900})
-        page = context.new_page()
-        errors: list[str] = []
-        page.on("pageerror", lambda error: errors.append(str(error)))
-        page.goto(url + "/")
-        page.wait_for_function("() => window.imagetalk.ready === true", timeout=60000)
+    with serving(create_app()) as url, open_page(url) as page:
         page.set_input_files("#file", str(path))
         page.wait_for_selector(".face-choice >> nth=1", timeout=60000)
         assert page.locator(".face-choice").all_inner_texts() == ["0", "1"]
         page.click(".face-choice >> nth=1")
         page.wait_for_selector(".face-choice.chosen[data-index='1']", timeout=30000)
         box = page.evaluate("() => window.imagetalk.box")
-        context.close()
-    assert not errors, errors
     assert box is not None
     centre = np.array([box[0] + box[2] / 2, box[1] + box[3] / 2])
     assert np.abs(centre - (small[:2] + small[2:] / 2)).max() < small[2], (box, small)

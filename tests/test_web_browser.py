@@ -45,19 +45,12 @@ def server(serving):
 
 
 @pytest.fixture()
-def page(browser, server, astronaut_png):
+def page(open_page, server, astronaut_png):
     url, _app = server
-    context = browser.new_context(viewport={"width": 1280, "height": 900})
-    page = context.new_page()
-    errors: list[str] = []
-    page.on("pageerror", lambda error: errors.append(str(error)))
-    page.goto(url + "/")
-    page.wait_for_function("() => window.imagetalk.ready === true", timeout=60000)
-    page.set_input_files("#file", str(astronaut_png))
-    page.wait_for_function("() => window.imagetalk.idle !== null && window.imagetalk.frames > 3", timeout=60000)
-    yield page
-    assert not errors, errors
-    context.close()
+    with open_page(url) as page:
+        page.set_input_files("#file", str(astronaut_png))
+        page.wait_for_function("() => window.imagetalk.idle !== null && window.imagetalk.frames > 3", timeout=60000)
+        yield page
 
 
 def _mouth_pixels(page) -> np.ndarray:
