@@ -72,6 +72,11 @@ class _Parser(argparse.ArgumentParser):
         sys.exit(2)
 
 
+#: How a setting's annotation (a string: the settings modules use ``from __future__ import annotations``) is read
+#: from the command line; anything else (a name, a comma list) is read as text.
+_ARGUMENT_TYPES = {"int": int, "float": float}
+
+
 def _setting_argument(command: argparse.ArgumentParser, item: dataclasses.Field, facts: Option,
                       default: object) -> None:
     """One option, with its help, range and default, from the setting's own declaration."""
@@ -83,9 +88,7 @@ def _setting_argument(command: argparse.ArgumentParser, item: dataclasses.Field,
         return
     if default not in (None, ()):
         text += f" (default {default:g})" if isinstance(default, int | float) else f" (default {default})"
-    kind = str if facts.choices or not isinstance(default, int | float) else type(default)
-    if item.type in ("int | None", "int"):
-        kind = int
+    kind = _ARGUMENT_TYPES.get(str(item.type).removesuffix(" | None"), str)
     command.add_argument(facts.flag, type=kind, default=None if default == () else default, choices=facts.choices,
                          metavar=facts.metavar, help=text)
 
