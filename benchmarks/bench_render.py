@@ -126,7 +126,7 @@ def sheet(path: Path) -> None:
             from skimage import data
             img = data.astronaut()
         else:
-            img = P.load_image(FACES / name)
+            img = P.read_face(FACES / name)[0]
         face = P.fit_face(img, name)
         r = make_renderer(face)
         v = face.mask.vertices_px
