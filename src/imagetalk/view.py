@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from imagetalk.animate.emotion import emotion_weights
-from imagetalk.animate.head import HeadShape, eye_direction, head_pose, head_shape, move_head
+from imagetalk.animate.head import HeadShape, eye_direction, head_pose, head_shape, move_head, order_depth
 from imagetalk.animate.life import blink_weight, perturb
 from imagetalk.animate.pose import blend_offsets, mouth_weights, tongue_at
 from imagetalk.animate.visemes import SHAPES
@@ -31,7 +31,7 @@ from imagetalk.types import GAZE_MAX_DEG, IRIS_TRAVEL, ExpressionPool, Face, Fac
 if TYPE_CHECKING:
     from imagetalk.render.face import FaceRenderer
 
-__all__ = ["FaceView", "Poser", "pose_at", "output_size", "draw_mask_overlay", "FRAMINGS", "frame_box",
+__all__ = ["FaceView", "Poser", "pose_at", "depth_at", "output_size", "draw_mask_overlay", "FRAMINGS", "frame_box",
            "default_framing", "framed", "framing_of", "save_faces_preview", "mouth_parameters",
            "eye_parameters"]
 
@@ -253,6 +253,18 @@ def pose_at(poser: Poser, timeline: Timeline, time_s: float) -> np.ndarray:
     return vertices
 
 
+def depth_at(poser: Poser, timeline: Timeline, time_s: float) -> np.ndarray:
+    """Every mask vertex's depth at ``time_s`` (pixels, larger is farther): the order the renderer draws in.
+
+    The head's turn at ``time_s`` (:func:`~imagetalk.animate.head.order_depth`) of the *neutral* vertices:
+    the expressions move a vertex a few pixels across the picture, which changes its depth after a turn
+    of at most :data:`~imagetalk.animate.head.HEAD_LIMIT_DEG` by a fraction of that, far less than the
+    depth between the nose's side and the cheek it may cover. So the order costs one turn, no pose.
+    """
+    yaw, pitch, *_rest = head_pose(timeline.head, time_s)
+    return order_depth(poser.face.mask.vertices_px, poser.head, yaw, pitch)
+
+
 def _face_box(face: Face) -> tuple[float, float, float, float]:
     """``(left, top, right, bottom)`` of the fitted face oval in image pixels (the neutral face)."""
     oval = face.mask.vertices_px[list(load_talk_mask().groups["face_oval"])]
@@ -402,19 +414,25 @@ class FaceView:
         each key frame held (``pool.gaze``, by its weight), within :data:`imagetalk.types.GAZE_MAX_DEG`."""
         return _eyes(self.poser, timeline, time_s)
 
+    def depth(self, timeline: Timeline, time_s: float) -> np.ndarray:
+        """Every mask vertex's depth at ``time_s`` (``(V,)`` pixels, larger is farther), see :func:`depth_at`."""
+        return depth_at(self.poser, timeline, time_s)
+
     def render(self, vertices_px: np.ndarray, tongue_forward: float = 0.0,
-               gaze_deg: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+               gaze_deg: tuple[float, float] = (0.0, 0.0), depth_px: np.ndarray | None = None) -> np.ndarray:
         """The face drawn with its mask at ``vertices_px``: an ``(H, W, 3)`` uint8 RGB frame of :attr:`size_px`.
 
         ``tongue_forward`` (0 to 1) raises the tongue's tip behind the upper teeth, see :meth:`tongue`;
-        ``gaze_deg`` turns the eyes, see :meth:`gaze`.
+        ``gaze_deg`` turns the eyes, see :meth:`gaze`; ``depth_px`` (:meth:`depth`) draws the nearer
+        triangle where two overlap (none: in the mask's order).
         """
-        return self.renderer.render(vertices_px, tongue_forward=tongue_forward, gaze_deg=gaze_deg)
+        return self.renderer.render(vertices_px, tongue_forward=tongue_forward, gaze_deg=gaze_deg, depth_px=depth_px)
 
     def frame(self, timeline: Timeline, time_s: float) -> np.ndarray:
-        """``render(pose(timeline, time_s), tongue(timeline, time_s), gaze(timeline, time_s))``."""
+        """``render(pose(t), tongue(t), gaze(t), depth(t))`` of ``timeline`` at ``t = time_s``."""
         return self.renderer.render(pose_at(self.poser, timeline, time_s), tongue_forward=tongue_at(timeline, time_s),
-                                    gaze_deg=_eyes(self.poser, timeline, time_s))
+                                    gaze_deg=_eyes(self.poser, timeline, time_s),
+                                    depth_px=depth_at(self.poser, timeline, time_s))
 
     def lip_gap_px(self, vertices_px: np.ndarray) -> float:
         """The widest gap between the inner lips, in source pixels (0 when they meet)."""

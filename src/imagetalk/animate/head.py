@@ -16,8 +16,8 @@ from imagetalk.animate.gaze import follow_turn_deg, gaze_at
 from imagetalk.types import GazeKey, HeadKey, Timeline
 
 __all__ = ["HEAD_SAMPLE_HZ", "HEAD_LIMIT_DEG", "head_curve", "head_at", "head_pose", "old_head_degrees", "HeadShape",
-           "head_shape", "turn_in_depth", "PIVOT_BEHIND", "SAFE_TURN_DEG", "move_head", "head_turn_deg",
-           "eye_direction", "follow_gaze"]
+           "head_shape", "turn_in_depth", "back_depth", "order_depth", "PIVOT_BEHIND", "SAFE_TURN_DEG", "move_head",
+           "head_turn_deg", "eye_direction", "follow_gaze"]
 
 HEAD_SAMPLE_HZ = 20.0
 #: How far the head turns at strength 1 (degrees of yaw, pitch and roll, before the speaking boost).
@@ -194,6 +194,30 @@ def turn_in_depth(vertices: np.ndarray, shape: HeadShape, yaw_deg: float, pitch_
     weight = shape.weight[:, None]
     return vertices + weight * (turned - vertices), shape.depth_px + shape.weight * (z + shape.pivot_px[2]
                                                                                      - shape.depth_px)
+
+
+def back_depth(vertices: np.ndarray, shape: HeadShape) -> float:
+    """A depth behind every face vertex under any turn (pixels): the pivot's depth plus the face's farthest
+    vertex's distance from the pivot in 3D (a turn about the pivot keeps that distance)."""
+    face = shape.weight > 0
+    if not face.any():
+        return float(shape.pivot_px[2])
+    offsets = np.column_stack([vertices[face] - shape.pivot_px[:2], shape.depth_px[face] - shape.pivot_px[2]])
+    return float(shape.pivot_px[2] + np.sqrt((offsets**2).sum(axis=1)).max())
+
+
+def order_depth(vertices: np.ndarray, shape: HeadShape, yaw_deg: float, pitch_deg: float,
+                back_px: float | None = None) -> np.ndarray:
+    """Each vertex's depth after a turn (pixels, larger is farther), for drawing the nearer surface on top.
+
+    :func:`turn_in_depth`'s depth on the face. The fixed guard ring (weight 0) stands for the hair and the
+    background around the head, so it lies at ``back_px`` (:func:`back_depth` of ``vertices`` if None),
+    behind the whole face, not level with the nose tip (its depth 0); fractional weights go between the
+    two. The web page's vertex shader (``gl.js``) computes the same.
+    """
+    back = back_depth(vertices, shape) if back_px is None else back_px
+    turned = turn_in_depth(vertices, shape, yaw_deg, pitch_deg)[1]
+    return turned + (1.0 - shape.weight) * (back - turned)
 
 
 def move_head(vertices: np.ndarray, shape: HeadShape, pose: Sequence[float]) -> np.ndarray:

@@ -278,7 +278,7 @@ class LivePlayer:
         timeline = self._advance(now)
         view = self.view
         vertices = view.pose(timeline, now)
-        frame = view.render(vertices, view.tongue(timeline, now), view.gaze(timeline, now))
+        frame = view.render(vertices, view.tongue(timeline, now), view.gaze(timeline, now), view.depth(timeline, now))
         if self.overlay:
             frame = pipeline.draw_mask_overlay(frame, vertices, view)
         heard = self.schedule.sounding(now) is not None

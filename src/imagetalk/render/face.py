@@ -147,7 +147,7 @@ class FaceRenderer:
 
     def render(self, vertices_px: np.ndarray, out: np.ndarray | None = None,
                incremental: bool = False, tongue_forward: float = 0.0,
-               gaze_deg: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+               gaze_deg: tuple[float, float] = (0.0, 0.0), depth_px: np.ndarray | None = None) -> np.ndarray:
         """The frame with the mesh at ``vertices_px``.
 
         Parameters
@@ -165,6 +165,9 @@ class FaceRenderer:
             upper teeth (l, n, d, t).
         gaze_deg : (float, float), optional
             Where the eyes look, degrees from the camera: x towards the image's right, y up.
+        depth_px : (V,) float array, optional
+            Each vertex's depth (larger is farther, e.g. ``FaceView.depth``): where moved triangles
+            overlap, the nearer one is drawn (:meth:`MeshWarper.warp`). None: the mask's order.
 
         Returns
         -------
@@ -178,7 +181,7 @@ class FaceRenderer:
             # The warp restores only its own last box; the eyes may have painted beyond it.
             px0, py0, px1, py1 = self._painted
             out[py0:py1, px0:px1] = self._warper.base[py0:py1, px0:px1]
-        frame = self._warper.warp(vo, out=out, incremental=incremental)
+        frame = self._warper.warp(vo, out=out, incremental=incremental, depth=depth_px)
         box = self._warper.last_box
         self.opening = 0.0 if box is None else self._mouth.paint(frame, v, vo, box, tongue_forward)
         painted = None

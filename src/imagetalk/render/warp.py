@@ -123,6 +123,9 @@ class MeshWarper:
         if self._tris.size and (self._tris.min() < 0 or self._tris.max() >= len(self._source)):
             raise ValueError("triangle index out of range")
         self._tol = float(static_tol_px)
+        # Each triangle's winding at rest (+1 or -1; 0 if flat): a triangle whose winding flips has folded.
+        a, b, c = (self._source[self._tris[:, k]] for k in range(3))
+        self._winding = np.sign((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
 
         x0, y0, x1, y1 = _check_crop(crop_px, self._src_w, self._src_h)
         if output_size is None:
@@ -198,10 +201,28 @@ class MeshWarper:
             return moved_t, None
         return moved_t.astype(np.int64), (x0, y0, x1, y1)
 
+    def _far_to_near(self, moved_t: np.ndarray, tgt: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        """``moved_t`` in the painter's order: folded triangles first, then far to near by mean depth.
+
+        A folded triangle (turned clockwise at ``tgt``) shows the surface's back, which the front that
+        folded over it hides: drawn first, it shows only where nothing else covers its pixels.
+        """
+        z = np.asarray(depth, np.float64).reshape(-1)
+        if z.shape != (len(self._source),):
+            raise ValueError(f"depth has {z.size} values, mesh has {len(self._source)} vertices")
+        corners = self._tris[moved_t]
+        a, b, c = tgt[corners[:, 0]], tgt[corners[:, 1]], tgt[corners[:, 2]]
+        area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+        front = np.sign(area) * self._winding[moved_t] >= 0  # flat at rest or now: not folded
+        # The sum orders as the mean does; a stable sort keeps the mesh's order between equal keys.
+        order = np.lexsort((-z[corners].sum(axis=1), front))
+        return np.ascontiguousarray(moved_t[order])
+
     # ----------------------------------------------------------------- API
 
     def warp(
-        self, target_px: np.ndarray, out: np.ndarray | None = None, incremental: bool = False
+        self, target_px: np.ndarray, out: np.ndarray | None = None, incremental: bool = False,
+        depth: np.ndarray | None = None,
     ) -> np.ndarray:
         """Render the image with the mesh vertices at ``target_px``.
 
@@ -216,6 +237,12 @@ class MeshWarper:
             previous frame, changed by the caller at most inside the previous
             :attr:`last_box`. Then only the previous and the new box are
             rewritten instead of the whole frame (saves a full-frame copy).
+        depth : (V,) float array, optional
+            Each vertex's depth, larger is farther. The moved triangles are then
+            drawn far to near (by their corners' mean depth), so where two
+            overlap the nearer one shows. Where none overlap this changes no
+            pixel: the fill rule gives each pixel centre to exactly one
+            triangle, whatever the order. None: the mesh's own order.
 
         Returns
         -------
@@ -225,6 +252,8 @@ class MeshWarper:
         """
         tgt = self._check_target(target_px)
         moved_t, box = self._dirty(tgt)
+        if depth is not None and box is not None:
+            moved_t = self._far_to_near(moved_t, tgt, depth)
         shape = (self._out_h, self._out_w, 3)
 
         if out is None:
