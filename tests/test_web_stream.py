@@ -343,6 +343,47 @@ def test_version_3_streams_carry_the_gaze_and_older_versions_still_read():
     assert not decode_tongue(encode_stream(frames, 30, gaze=gaze)).any()
 
 
+def test_version_4_streams_carry_the_head_s_turn_and_older_versions_still_read():
+    from imagetalk.web.codec import GAZE_STEP, HEAD_STEP, TONGUE_STEP, decode_gaze, decode_head, decode_tongue
+
+    frames = np.cumsum(np.random.default_rng(5).normal(0, 0.7, (30, len(MASK.vertices), 2)), axis=0)
+    tongue = np.clip(np.sin(np.linspace(0, 6, 30)), 0, 1)
+    gaze = np.column_stack([np.linspace(-20, 20, 30), np.linspace(12, -12, 30)])
+    head = np.column_stack([6.0 * np.sin(np.linspace(0, 3, 30)), np.linspace(-4, 4, 30)])
+    data = encode_stream(frames, 30, tongue=tongue, gaze=gaze, head=head)
+    assert data[4] == 4 and data[5] == 1, "a head's motion fits one-byte differences"
+    assert np.abs(decode_head(data) - head).max() <= HEAD_STEP / 2 + 1e-9
+    assert np.abs(decode_gaze(data) - gaze).max() <= GAZE_STEP / 2 + 1e-9
+    assert np.abs(decode_tongue(data) - tongue).max() <= TONGUE_STEP / 2 + 1e-9
+    three = encode_stream(frames, 30, tongue=tongue, gaze=gaze)
+    assert three[4] == 3 and np.array_equal(decode_stream(data)[1], decode_stream(three)[1])
+    assert np.array_equal(decode_gaze(three), decode_gaze(data))
+    for old in (three, encode_stream(frames, 30, tongue=tongue), encode_stream(frames, 30)):
+        assert decode_head(old).shape == (30, 2) and not decode_head(old).any()
+    # The head alone: the tongue lies low and the eyes look ahead.
+    alone = encode_stream(frames, 30, head=head)
+    assert alone[4] == 4 and not decode_tongue(alone).any() and not decode_gaze(alone).any()
+    assert np.abs(decode_head(alone) - head).max() <= HEAD_STEP / 2 + 1e-9
+
+
+def test_streamed_parts_carry_the_head_s_turn_the_video_orders_by(client, sid):
+    from imagetalk.web.codec import HEAD_STEP, decode_head
+
+    lines = _lines(client.post(f"/api/s/{sid}/speak", json={"text": "你好。歡迎。", "voice": "espeak", "head": 2.0}))
+    session = client.app.state.imagetalk.sessions.get(sid)
+    kept = session.utterances[lines[0]["utt"]]
+    head = np.zeros((0, 2))
+    for message in lines:  # each overwrites from its first frame on, as the page places them
+        chunk = decode_head(base64.b64decode(message["stream"])) if message["stream"] else head[:0]
+        head = np.concatenate([head[:message["from_frame"]], chunk])
+    expected = np.array([session.view.head_turn(kept.timeline, i / 30) for i in range(len(head))])
+    assert np.abs(expected).max() > 1.0, "the head turns while speaking"
+    assert np.abs(head - expected).max() <= HEAD_STEP / 2 + 1e-6
+    mask = client.get(f"/api/s/{sid}/mask").json()["head"]
+    assert len(mask["depth"]) == len(mask["weight"]) == len(MASK.vertices) and len(mask["pivot"]) == 3
+    assert mask["back"] >= max(mask["depth"])
+
+
 def test_streamed_parts_carry_the_gaze_the_video_uses(client, sid):
     from imagetalk.web.codec import GAZE_STEP, decode_gaze
 

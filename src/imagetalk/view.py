@@ -18,7 +18,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from imagetalk.animate.emotion import emotion_weights
-from imagetalk.animate.head import HeadShape, eye_direction, head_pose, head_shape, move_head, order_depth
+from imagetalk.animate.head import (
+    HeadShape,
+    back_depth,
+    eye_direction,
+    head_pose,
+    head_shape,
+    move_head,
+    order_depth,
+)
 from imagetalk.animate.life import blink_weight, perturb
 from imagetalk.animate.pose import blend_offsets, mouth_weights, tongue_at
 from imagetalk.animate.visemes import SHAPES
@@ -417,6 +425,23 @@ class FaceView:
     def depth(self, timeline: Timeline, time_s: float) -> np.ndarray:
         """Every mask vertex's depth at ``time_s`` (``(V,)`` pixels, larger is farther), see :func:`depth_at`."""
         return depth_at(self.poser, timeline, time_s)
+
+    def head_turn(self, timeline: Timeline, time_s: float) -> tuple[float, float]:
+        """The head's yaw and pitch at ``time_s``, degrees: what turns the depth (:meth:`depth`)."""
+        yaw, pitch, *_rest = head_pose(timeline.head, time_s)
+        return yaw, pitch
+
+    def depth_parameters(self) -> dict:
+        """What the web page's depth test needs to turn the face's depth as :meth:`depth` does, in numbers.
+
+        ``depth`` and ``weight`` per vertex (:class:`~imagetalk.animate.head.HeadShape`), ``pivot``
+        ``[x, y, z]`` and ``back`` (where the guard ring lies, :func:`~imagetalk.animate.head.back_depth`),
+        pixels; the page turns the neutral vertices by each frame's :meth:`head_turn`.
+        """
+        shape = self.poser.head
+        return {"depth": np.round(shape.depth_px, 3).tolist(), "weight": np.round(shape.weight, 4).tolist(),
+                "pivot": [round(float(v), 3) for v in shape.pivot_px],
+                "back": round(back_depth(self.face.mask.vertices_px, shape), 3)}
 
     def render(self, vertices_px: np.ndarray, tongue_forward: float = 0.0,
                gaze_deg: tuple[float, float] = (0.0, 0.0), depth_px: np.ndarray | None = None) -> np.ndarray:

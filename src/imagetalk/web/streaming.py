@@ -201,10 +201,12 @@ class StreamedUtterance:
         fps = self._settings.fps
         neutral = self._view.face.mask.vertices_px
         offsets = [self._view.pose(timeline, index / fps) - neutral for index in range(start, end)]
-        # The tongue and the gaze beside the pose, so the page paints them as the video does (ITWS version 3).
+        # The tongue, the gaze and the head's turn beside the pose, so the page paints them and orders the
+        # surfaces in depth as the video does (ITWS version 4).
         tongue = [self._view.tongue(timeline, index / fps) for index in range(start, end)]
         gaze = [self._view.gaze(timeline, index / fps) for index in range(start, end)]
-        return encode_stream(offsets, fps, tongue=tongue, gaze=gaze) if offsets else b""
+        head = [self._view.head_turn(timeline, index / fps) for index in range(start, end)]
+        return encode_stream(offsets, fps, tongue=tongue, gaze=gaze, head=head) if offsets else b""
 
     def _message(self, batch: list[Speech], final: bool, first_frames: int | None = None) -> dict[str, Any]:
         first = self._sent.samples == 0

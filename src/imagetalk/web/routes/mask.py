@@ -32,7 +32,8 @@ def mask_json(session: Session) -> dict[str, Any]:
     one chosen by default (``frame``), and the mouth interior and the eyes as the video paints them (``mouth``,
     :func:`imagetalk.pipeline.mouth_parameters`; ``eyes``, :func:`imagetalk.pipeline.eye_parameters`, right
     then left), so the page's shaders never derive a colour themselves; ``irises``: each eye's ``[x, y, r]``
-    (image pixels) or null."""
+    (image pixels) or null; ``head``: the face's depth for the page's depth test
+    (:meth:`imagetalk.pipeline.FaceView.depth_parameters`)."""
     face = session.face
     mask = face.mask
     return {"vertices": np.round(mask.vertices_px, 3).tolist(),
@@ -40,7 +41,8 @@ def mask_json(session: Session) -> dict[str, Any]:
             "angle": mask.angle_rad, "source": mask.source, "undo": len(session.history),
             "frames": {name: list(pipeline.frame_box(face, name)) for name in FRAMINGS},
             "frame": pipeline.default_framing(face), "mouth": pipeline.mouth_parameters(face),
-            "eyes": pipeline.eye_parameters(face), "irises": _irises(face)}
+            "eyes": pipeline.eye_parameters(face), "irises": _irises(face),
+            "head": session.view.depth_parameters()}
 
 
 def _irises(face) -> list[list[float] | None]:

@@ -160,11 +160,12 @@ def speak(session: SessionDep, state: StateDep, request: SpeakRequest):
 
 
 def _stream(session: Session, view: pipeline.FaceView, speech: Speech, timeline: Timeline, fps: int) -> bytes:
-    # Only the poses (and the tongue and the gaze) are needed: the page draws the frames.
+    # Only the poses (and the tongue, the gaze and the head's turn) are needed: the page draws the frames.
     video = pipeline.Video(session.face, speech, timeline, fps)
     tongue = [view.tongue(timeline, index / fps) for index in range(video.n_frames)]
     gaze = [view.gaze(timeline, index / fps) for index in range(video.n_frames)]
-    return encode_stream(pipeline.offsets(video, view), fps, tongue=tongue, gaze=gaze)
+    head = [view.head_turn(timeline, index / fps) for index in range(video.n_frames)]
+    return encode_stream(pipeline.offsets(video, view), fps, tongue=tongue, gaze=gaze, head=head)
 
 
 @router.post("/idle")
