@@ -56,13 +56,15 @@ const fields = {
 for (const [name, get] of Object.entries(fields)) Object.defineProperty(view, name, { get, enumerable: true });
 // For tests: draw the mask at `vertices` ([[x, y], ...], image pixels) with the tongue at `tongue` and the eyes
 // turned by `gaze` ([x, y] degrees), and give back the canvas's RGB in the box [x0, y0, x1, y1] (canvas pixels),
-// row by row; `fan`: the old dark fan instead of the interior; `eyes` false: the eyes left to the warp. The
-// frame loop draws over it at its next frame, so the pixels are read at once.
-view.drawPose = (vertices, tongue, [x0, y0, x1, y1], fan = false, gaze = [0, 0], eyes = true) => {
+// row by row; `fan`: the old dark fan instead of the interior; `eyes` false: the eyes left to the warp; `head`:
+// the head's [yaw, pitch] degrees for the depth test (null: no depth test, the mask's order). The frame loop
+// draws over it at its next frame, so the pixels are read at once.
+view.drawPose = (vertices, tongue, [x0, y0, x1, y1], fan = false, gaze = [0, 0], eyes = true, head = [0, 0]) => {
   const stage = page.stage, base = page.editor.base(), pos = Float32Array.from(vertices.flat());
   const uv = pos.map((v, i) => (base[i] + 0.5) / (i % 2 ? face.height : face.width));
   const eyeState = eyes && page.editor.eyes ? { pos, base, params: page.editor.eyes, gaze } : null;
-  stage.renderer.draw(pos, uv, page.mouth.state(pos, base, fan ? null : page.editor.mouth, tongue), eyeState);
+  const depth = head && page.editor.head ? { params: page.editor.head, turn: head } : null;
+  stage.renderer.draw(pos, uv, page.mouth.state(pos, base, fan ? null : page.editor.mouth, tongue), eyeState, depth);
   const copy = document.createElement("canvas");
   copy.width = x1 - x0; copy.height = y1 - y0;
   copy.getContext("2d").drawImage(document.getElementById("gl"), x0, y0, copy.width, copy.height, 0, 0, copy.width, copy.height);

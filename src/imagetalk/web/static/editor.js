@@ -18,6 +18,7 @@ export class Editor {
     this.neutral = null; this.box = null; this.angle = 0; this.undo = 0; // the mask as the server has it
     this.mouth = null; // the mouth interior's numbers, sent with the mask
     this.eyes = null; // each eye's numbers and images (right, left), sent with the mask
+    this.head = null; // the face's depth for the depth test (FaceView.depth_parameters), sent with the mask
     this.irises = [null, null]; // each eye's iris, [x, y, r] in image pixels or null (right, left)
     this.preview = null; this.previewBox = null; this.dragging = null; // a drag under way
     this.expr = null; this.exprName = ""; // the key frame being edited
@@ -50,6 +51,7 @@ export class Editor {
     this.neutral = Float32Array.from(mask.vertices.flat());
     if (mask.mouth) this.mouth = mask.mouth; // the interior's numbers (pipeline.mouth_parameters)
     if (mask.eyes) this.eyes = mask.eyes; // the eyes' (pipeline.eye_parameters)
+    if (mask.head) this.head = mask.head; // the depth's (FaceView.depth_parameters)
     if (mask.irises) this.irises = mask.irises;
     if (mask.frames) { this.frames = mask.frames; this.frame = mask.frame; }
     this.box = mask.box; this.angle = mask.angle; this.undo = mask.undo; this.preview = null;

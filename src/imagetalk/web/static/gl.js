@@ -1,13 +1,15 @@
 // The face renderers: the Talk Mask's triangles, textured with the picture and warped to the positions
 // given, plus the mouth interior. WebGL when the browser has it, else a 2D canvas.
 //
-// createRenderer(canvas, image, triangles, width, height, crop) → { kind, software, draw(pos, uv, mouth, eyes) }:
+// createRenderer(canvas, image, triangles, width, height, crop) → { kind, software, draw(pos, uv, mouth, eyes, depth) }:
 // `pos` the vertices in image pixels, `uv` their texture coordinates, `mouth` what Mouth.state gives:
 // { fan, alpha, interior }. WebGL paints the interior as the video does (interior.js) when the server sent
 // its numbers (`interior`, else the fan); the 2D canvas draws `fan`, a dark triangle fan in image pixels (or
 // null) with opacity `alpha`. `eyes`: { pos, base, params, gaze } (the mask's `eyes` from the server, the
 // gaze in degrees) or null: WebGL paints the lids and the moving irises as the video does (eyes.js); the 2D
-// canvas leaves them to the warp. `crop` ([x0, y0, x1, y1], image pixels; the whole image if
+// canvas leaves them to the warp. `depth`: { params, turn } (the mask's `head` from the server, the head's
+// [yaw, pitch] in degrees) or null: WebGL draws the mesh with a depth test, so where triangles overlap the
+// nearer shows, as the video's depth order (render/warp.py) does; the 2D canvas draws in the mask's order. `crop` ([x0, y0, x1, y1], image pixels; the whole image if
 // absent) is the part of the picture the canvas shows, as `--frame` crops a video. `software`: drawn without a GPU (each frame then costs much
 // of a core, and the idle face is drawn less often).
 
@@ -15,6 +17,25 @@ const VERTEX_SHADER = `
   attribute vec2 aPos; attribute vec2 aUv; uniform vec2 uOrigin; uniform vec2 uSize; varying vec2 vUv;
   void main() {
     vec2 c = (aPos - uOrigin + 0.5) / uSize * 2.0 - 1.0; gl_Position = vec4(c.x, -c.y, 0.0, 1.0); vUv = aUv;
+  }`;
+// The mesh's vertex shader: VERTEX_SHADER with a z for the depth test, the neutral vertex (its texture
+// coordinate) turned in depth as animate/head.py's turn_in_depth and order_depth turn it. `aDepth`: the
+// vertex's depth and weight; `uTurn`: cos and sin of the yaw, then of the pitch; the guard ring lies at
+// `uBack`, behind the face. Depths from uPivot.z - R to uBack = uPivot.z + R map into the clip range.
+const MESH_SHADER = `
+  attribute vec2 aPos; attribute vec2 aUv; attribute vec2 aDepth; varying vec2 vUv;
+  uniform vec2 uOrigin; uniform vec2 uSize; uniform vec2 uImage; uniform vec3 uPivot; uniform float uBack;
+  uniform vec4 uTurn;
+  void main() {
+    vec2 c = (aPos - uOrigin + 0.5) / uSize * 2.0 - 1.0; vUv = aUv;
+    vec2 p = aUv * uImage - 0.5 - uPivot.xy;
+    float d = aDepth.x, w = aDepth.y, z = d - uPivot.z;
+    z = p.x * uTurn.y + z * uTurn.x;
+    z = p.y * uTurn.w + z * uTurn.z;
+    float turned = d + w * (z + uPivot.z - d);
+    float order = turned + (1.0 - w) * (uBack - turned);
+    float range = max(uBack - uPivot.z, 1.0);
+    gl_Position = vec4(c.x, -c.y, clamp(0.999 * (order - uPivot.z) / range, -1.0, 1.0), 1.0);
   }`;
 const TEXTURE_SHADER = `
   precision mediump float; uniform sampler2D uTex; varying vec2 vUv;
@@ -35,6 +56,7 @@ function compile(gl, vertexSource, fragmentSource) {
     gl.attachShader(program, shader);
   }
   gl.bindAttribLocation(program, 0, "aPos"); gl.bindAttribLocation(program, 1, "aUv");
+  gl.bindAttribLocation(program, 2, "aDepth");
   gl.linkProgram(program);
   if (!gl.getProgramParameter(program, gl.LINK_STATUS)) throw new Error(gl.getProgramInfoLog(program));
   return program;
@@ -48,7 +70,7 @@ const cropOf = (crop, width, height) => {
 function webglRenderer(canvas, image, triangles, width, height, crop) {
   // Drawn without a GPU? A context the browser itself calls slow is refused at first; Chromium's SwiftShader
   // is not (headless Chromium draws with it), so the renderer's name is asked too.
-  const options = { preserveDrawingBuffer: true, premultipliedAlpha: false, antialias: true };
+  const options = { preserveDrawingBuffer: true, premultipliedAlpha: false, antialias: true, depth: true };
   let gl = canvas.getContext("webgl", { ...options, failIfMajorPerformanceCaveat: true }), software = false;
   if (!gl) { gl = canvas.getContext("webgl", options); software = true; }
   if (!gl) return null;
@@ -57,6 +79,7 @@ function webglRenderer(canvas, image, triangles, width, height, crop) {
   software = software || /swiftshader|llvmpipe|softpipe|software|basic render/i.test(name);
   const textured = compile(gl, VERTEX_SHADER, TEXTURE_SHADER);
   const coloured = compile(gl, VERTEX_SHADER, COLOUR_SHADER);
+  const meshed = compile(gl, MESH_SHADER, TEXTURE_SHADER);
   const texture = gl.createTexture();
   gl.bindTexture(gl.TEXTURE_2D, texture);
   gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGB, gl.RGB, gl.UNSIGNED_BYTE, image);
@@ -66,7 +89,33 @@ function webglRenderer(canvas, image, triangles, width, height, crop) {
   gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, index);
   gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, new Uint16Array(triangles.flat()), gl.STATIC_DRAW);
   const count = triangles.length * 3;
-  const positions = gl.createBuffer(), uvs = gl.createBuffer(), mouth = gl.createBuffer();
+  const positions = gl.createBuffer(), uvs = gl.createBuffer(), mouth = gl.createBuffer(), depths = gl.createBuffer();
+  // The face's depth and weight per vertex, uploaded when a new mask's numbers come (null: none yet).
+  let depthParams = null;
+  const setDepth = (depth, vertices) => {
+    const params = depth && depth.params && depth.params.depth.length === vertices ? depth.params : null;
+    if (params && params !== depthParams) {
+      const values = new Float32Array(2 * vertices);
+      params.depth.forEach((d, i) => { values[2 * i] = d; values[2 * i + 1] = params.weight[i]; });
+      gl.bindBuffer(gl.ARRAY_BUFFER, depths); gl.bufferData(gl.ARRAY_BUFFER, values, gl.STATIC_DRAW);
+    }
+    depthParams = params || depthParams;
+    const [yaw, pitch] = (params && depth.turn) || [0, 0], rad = Math.PI / 180;
+    gl.uniform2f(gl.getUniformLocation(meshed, "uImage"), width, height);
+    gl.uniform4f(gl.getUniformLocation(meshed, "uTurn"), Math.cos(yaw * rad), Math.sin(yaw * rad),
+      Math.cos(pitch * rad), Math.sin(pitch * rad));
+    if (params) {
+      gl.uniform3f(gl.getUniformLocation(meshed, "uPivot"), ...params.pivot);
+      gl.uniform1f(gl.getUniformLocation(meshed, "uBack"), params.back);
+      gl.bindBuffer(gl.ARRAY_BUFFER, depths);
+      gl.enableVertexAttribArray(2); gl.vertexAttribPointer(2, 2, gl.FLOAT, false, 0, 0);
+    } else {
+      // No depth: every vertex at the same z, and the later triangle wins where two overlap, as before.
+      gl.uniform3f(gl.getUniformLocation(meshed, "uPivot"), 0, 0, 0);
+      gl.uniform1f(gl.getUniformLocation(meshed, "uBack"), 0);
+      gl.disableVertexAttribArray(2); gl.vertexAttrib2f(2, 0, 0);
+    }
+  };
   // The whole picture first, unwarped: the mesh covers only the head and its guard ring.
   const W = width - 0.5, H = height - 0.5, view = cropOf(crop, width, height);
   const place = (program) => {
@@ -150,10 +199,10 @@ function webglRenderer(canvas, image, triangles, width, height, crop) {
     prepareEyes(params) { prepareEyes(params); },
     // Whether the eyes of `params` are painted (their images decoded).
     eyesReady(params) { return !!(eyeSet && eyeSet.params === params && eyeSet.textures); },
-    draw(pos, uv, { fan: mouthFan, alpha, interior } = {}, eyes = null) {
+    draw(pos, uv, { fan: mouthFan, alpha, interior } = {}, eyes = null, depth = null) {
       gl.viewport(0, 0, canvas.width, canvas.height);
       gl.activeTexture(gl.TEXTURE0); gl.bindTexture(gl.TEXTURE_2D, texture);
-      gl.clearColor(0, 0, 0, 1); gl.clear(gl.COLOR_BUFFER_BIT);
+      gl.clearColor(0, 0, 0, 1); gl.clearDepth(1); gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
       gl.useProgram(textured);
       place(textured);
       gl.enableVertexAttribArray(0); gl.enableVertexAttribArray(1);
@@ -164,8 +213,18 @@ function webglRenderer(canvas, image, triangles, width, height, crop) {
       gl.enableVertexAttribArray(0); gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 0, 0);
       gl.bindBuffer(gl.ARRAY_BUFFER, uvs); gl.bufferData(gl.ARRAY_BUFFER, uv, gl.DYNAMIC_DRAW);
       gl.enableVertexAttribArray(1); gl.vertexAttribPointer(1, 2, gl.FLOAT, false, 0, 0);
+      gl.useProgram(meshed); place(meshed); setDepth(depth, pos.length / 2);
       gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, index);
+      // As the video's depth order: the folded triangles (turned over: they show the surface's back) go
+      // beneath, drawn first without the depth test (so they write no depth), then the others by depth,
+      // the nearer winning where two overlap (LEQUAL: the later of two at one depth, as the video's stable
+      // order). The mask's triangles are counter-clockwise on the canvas, GL's front faces.
+      gl.enable(gl.CULL_FACE); gl.cullFace(gl.FRONT);
       gl.drawElements(gl.TRIANGLES, count, gl.UNSIGNED_SHORT, 0);
+      gl.cullFace(gl.BACK); gl.enable(gl.DEPTH_TEST); gl.depthFunc(gl.LEQUAL);
+      gl.drawElements(gl.TRIANGLES, count, gl.UNSIGNED_SHORT, 0);
+      // The mouth interior and the eyes paint over the warp as before, without the depth test.
+      gl.disable(gl.DEPTH_TEST); gl.disable(gl.CULL_FACE); gl.disableVertexAttribArray(2);
       if (interior && paintInterior(interior)) { /* painted as the video paints it */ }
       else if (mouthFan && alpha > 0) {
         gl.useProgram(coloured);

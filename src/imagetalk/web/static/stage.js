@@ -71,7 +71,10 @@ export class Stage {
     // A key frame being edited looks where its gaze sliders say.
     this.gaze = expr ? this.editor.exprGaze() : this.motion.gaze;
     const eyes = this.editor.eyes ? { pos, base, params: this.editor.eyes, gaze: this.gaze } : null;
-    this.renderer.draw(pos, uv, this.mouth.state(pos, base, this.editor.mouth, expr ? 0 : this.motion.tongue), eyes);
+    // The face's depth turned by the head's turn of the stream (a key frame looks straight ahead).
+    const depth = this.editor.head ? { params: this.editor.head, turn: expr ? [0, 0] : this.motion.head } : null;
+    this.renderer.draw(pos, uv, this.mouth.state(pos, base, this.editor.mouth, expr ? 0 : this.motion.tongue), eyes,
+      depth);
     this.frames++;
     this.editor.drawOverlay(pos, base);
     this.speaker.noteMouth(now, pos);
