@@ -62,7 +62,7 @@ def test_the_guard_ring_lies_behind_the_whole_face_under_any_turn() -> None:
     view = pipeline.FaceView.of(pipeline.fit_face(_photo("open_mouth_obama.jpg")), 256)
     shape, neutral = view.poser.head, view.face.mask.vertices_px
     back, ring = back_depth(neutral, shape), shape.weight == 0
-    assert ring.any()
+    assert ring.any() and shape.back_px == pytest.approx(back)
     for yaw, pitch in ((0.0, 0.0), (8.0, -4.0), (-14.0, 14.0), (40.0, 30.0)):
         depth = order_depth(neutral, shape, yaw, pitch)
         assert np.allclose(depth[ring], back)

@@ -441,7 +441,8 @@ class FaceView:
         shape = self.poser.head
         return {"depth": np.round(shape.depth_px, 3).tolist(), "weight": np.round(shape.weight, 4).tolist(),
                 "pivot": [round(float(v), 3) for v in shape.pivot_px],
-                "back": round(back_depth(self.face.mask.vertices_px, shape), 3)}
+                "back": round(back_depth(self.face.mask.vertices_px, shape) if shape.back_px is None
+                              else shape.back_px, 3)}
 
     def render(self, vertices_px: np.ndarray, tongue_forward: float = 0.0,
                gaze_deg: tuple[float, float] = (0.0, 0.0), depth_px: np.ndarray | None = None) -> np.ndarray:

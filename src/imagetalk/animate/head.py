@@ -6,6 +6,7 @@ depth by them, and the eyes counter-rotate against the turn (:func:`eye_directio
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -107,12 +108,16 @@ class HeadShape:
         ``x, y, z`` the head turns about: :data:`PIVOT_BEHIND` face widths behind the nose tip.
     centre_px : (2,) float array
         The face's centre, which a roll turns about.
+    back_px : float or None
+        Where the guard ring lies in the depth order, behind the whole face (:func:`back_depth` of the
+        neutral face, set by :func:`head_shape`); None: :func:`order_depth` finds it from the vertices it turns.
     """
 
     depth_px: np.ndarray
     weight: np.ndarray
     pivot_px: np.ndarray
     centre_px: np.ndarray
+    back_px: float | None = None
 
 
 def head_shape(vertices_px: np.ndarray, depth_px: np.ndarray, moving: np.ndarray, nose_tip: int,
@@ -131,7 +136,7 @@ def head_shape(vertices_px: np.ndarray, depth_px: np.ndarray, moving: np.ndarray
     if triangles is not None:
         depth = _unfold_depth([vertices_px, *poses], shape, np.asarray(triangles))
         shape = HeadShape(depth, weight, pivot, shape.centre_px)
-    return shape
+    return dataclasses.replace(shape, back_px=back_depth(vertices_px, shape))
 
 
 def _areas(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -206,17 +211,21 @@ def back_depth(vertices: np.ndarray, shape: HeadShape) -> float:
     return float(shape.pivot_px[2] + np.sqrt((offsets**2).sum(axis=1)).max())
 
 
-def order_depth(vertices: np.ndarray, shape: HeadShape, yaw_deg: float, pitch_deg: float,
-                back_px: float | None = None) -> np.ndarray:
+def order_depth(vertices: np.ndarray, shape: HeadShape, yaw_deg: float, pitch_deg: float) -> np.ndarray:
     """Each vertex's depth after a turn (pixels, larger is farther), for drawing the nearer surface on top.
 
-    :func:`turn_in_depth`'s depth on the face. The fixed guard ring (weight 0) stands for the hair and the
-    background around the head, so it lies at ``back_px`` (:func:`back_depth` of ``vertices`` if None),
-    behind the whole face, not level with the nose tip (its depth 0); fractional weights go between the
-    two. The web page's vertex shader (``gl.js``) computes the same.
+    :func:`turn_in_depth`'s depth on the face (computed alone: this runs every frame). The fixed guard
+    ring (weight 0) stands for the hair and the background around the head, so it lies at
+    ``shape.back_px`` (:func:`back_depth` of ``vertices`` if None), behind the whole face, not level with
+    the nose tip (its depth 0); fractional weights go between the two. The web page's vertex shader
+    (``gl.js``) computes the same.
     """
-    back = back_depth(vertices, shape) if back_px is None else back_px
-    turned = turn_in_depth(vertices, shape, yaw_deg, pitch_deg)[1]
+    back = back_depth(vertices, shape) if shape.back_px is None else shape.back_px
+    yaw, pitch = math.radians(yaw_deg), math.radians(pitch_deg)
+    pivot = shape.pivot_px
+    z = (vertices[:, 0] - pivot[0]) * math.sin(yaw) + (shape.depth_px - pivot[2]) * math.cos(yaw)
+    z = (vertices[:, 1] - pivot[1]) * math.sin(pitch) + z * math.cos(pitch)
+    turned = shape.depth_px + shape.weight * (z + pivot[2] - shape.depth_px)
     return turned + (1.0 - shape.weight) * (back - turned)
 
 

@@ -273,6 +273,27 @@ def _fill_box(tgt, src, tris, moved, x0, y0, x1, y1, identity, map1, map2, mask)
 
 
 @njit(cache=True, nogil=True)
+def _depth_keys(tgt, tris, moved, winding, depth, keys):
+    """Write each moved triangle's painter's key into ``keys``: minus the sum of its corners' depths (the
+    farthest smallest), or ``-inf`` where its winding at ``tgt`` is the opposite of ``winding`` (folded).
+
+    The warp sorts by it (:meth:`~imagetalk.render.warp.MeshWarper.warp`); in numpy the same took five
+    times as long, mostly in fancy indexing.
+    """
+    for k in range(moved.shape[0]):
+        t = moved[k]
+        i0 = tris[t, 0]
+        i1 = tris[t, 1]
+        i2 = tris[t, 2]
+        area = ((tgt[i1, 0] - tgt[i0, 0]) * (tgt[i2, 1] - tgt[i0, 1])
+                - (tgt[i1, 1] - tgt[i0, 1]) * (tgt[i2, 0] - tgt[i0, 0]))
+        if area * winding[t] < 0.0:
+            keys[k] = -np.inf
+        else:
+            keys[k] = -(depth[i0] + depth[i1] + depth[i2])
+
+
+@njit(cache=True, nogil=True)
 def _raster_ids(tgt, tris, ids):
     """Write into ``ids`` the index of the triangle covering each pixel centre.
 

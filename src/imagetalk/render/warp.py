@@ -29,7 +29,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from imagetalk.render.raster import _fill_box, _raster_ids
+from imagetalk.render.raster import _depth_keys, _fill_box, _raster_ids
 
 __all__ = ["MeshWarper", "warm_up"]
 
@@ -47,6 +47,7 @@ def warm_up() -> None:
     tgt = src.copy()
     tgt[3] = (6.0, 6.0)
     w.warp(tgt)
+    w.warp(tgt, depth=np.zeros(len(src)))
     w.triangle_ids(tgt)
 
 
@@ -156,6 +157,7 @@ class MeshWarper:
         self._map2_buf = np.empty(n, np.uint16)
         self._mask_buf = np.empty(n, np.uint8)
         self._tmp_buf = np.empty(n * 3, np.uint8)
+        self._key_buf = np.empty(len(self._tris), np.float64)
         self.last_box: tuple[int, int, int, int] | None = None
         self._last_out: np.ndarray | None = None
 
@@ -207,15 +209,14 @@ class MeshWarper:
         A folded triangle (turned clockwise at ``tgt``) shows the surface's back, which the front that
         folded over it hides: drawn first, it shows only where nothing else covers its pixels.
         """
-        z = np.asarray(depth, np.float64).reshape(-1)
+        z = np.ascontiguousarray(depth, np.float64).reshape(-1)
         if z.shape != (len(self._source),):
             raise ValueError(f"depth has {z.size} values, mesh has {len(self._source)} vertices")
-        corners = self._tris[moved_t]
-        a, b, c = tgt[corners[:, 0]], tgt[corners[:, 1]], tgt[corners[:, 2]]
-        area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-        front = np.sign(area) * self._winding[moved_t] >= 0  # flat at rest or now: not folded
-        # The sum orders as the mean does; a stable sort keeps the mesh's order between equal keys.
-        order = np.lexsort((-z[corners].sum(axis=1), front))
+        # Farthest first by the sum of the corners' depths (it orders as the mean does), the folded before
+        # all (flat at rest or now counts as not folded); a stable sort keeps the mesh's order between ties.
+        keys = self._key_buf[: len(moved_t)]
+        _depth_keys(tgt, self._tris, moved_t, self._winding, z, keys)
+        order = np.argsort(keys, kind="stable")
         return np.ascontiguousarray(moved_t[order])
 
     # ----------------------------------------------------------------- API
