@@ -301,11 +301,14 @@ class FaceLandmarks:
         Face presence in [0, 1].
     box_px : (float, float, float, float)
         The detector's face box ``(x, y, w, h)`` in image pixels.
+    depth_px : (468,) float array or None
+        The model's own depth of each landmark in image pixels, larger farther; None where not known.
     """
 
     points_px: np.ndarray
     score: float
     box_px: tuple[float, float, float, float]
+    depth_px: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -383,6 +386,10 @@ class FittedMask:
         The irises of the mask's ``right_eye`` and ``left_eye`` groups, in that order (the person's
         right eye is on the image's left); empty when not looked for, None for an eye without one
         found (then that eye does not move).
+    depth_px : (V,) float array or None
+        Each vertex's depth in pixels, larger farther, from the face's own landmarks
+        (:func:`imagetalk.face.fit.fit_to_landmarks`); None for the generic head shape
+        (:func:`imagetalk.face.geometry.depth_px`).
     """
 
     vertices_px: np.ndarray
@@ -393,6 +400,7 @@ class FittedMask:
     angle_rad: float = 0.0
     source: str = "landmarks"
     irises: tuple[Iris | None, ...] = ()
+    depth_px: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)

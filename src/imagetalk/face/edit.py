@@ -170,9 +170,11 @@ def move_box(fitted: FittedMask, new_box: Box) -> FittedMask:
     width, height = fitted.image_size_px
     base = forth @ np.array([x, y])
     source = fitted.source if fitted.source.endswith("+box") else f"{fitted.source}+box"
+    # The face's own depth grows with the face, as the generic one does with its height.
+    depth = None if fitted.depth_px is None else fitted.depth_px * (h / oh)
     return replace(fitted, vertices_px=vertices, base_norm=(float(base[0] / width), float(base[1] / height)),
                    size_norm=(w / width, h / height), source=source,
-                   irises=_irises_with_eyes(fitted.irises, fitted.vertices_px, vertices))
+                   irises=_irises_with_eyes(fitted.irises, fitted.vertices_px, vertices), depth_px=depth)
 
 
 def drag_fitted(fitted: FittedMask, mask: TalkMask, index: int, new_position_px: tuple[float, float],

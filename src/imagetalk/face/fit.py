@@ -8,12 +8,13 @@ lids, a jaw vertex across its neighbour); the fit untangles them.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
 from imagetalk.errors import SettingsError
-from imagetalk.face.geometry import _fitted, _frame, _mask_to_image, _rotation, signed_areas
+from imagetalk.face.geometry import _fitted, _frame, _mask_to_image, _rotation, depth_px, signed_areas
 from imagetalk.face.search import DETECT_MAX_SIDE, MIN_IMAGE_SIDE, list_faces
 from imagetalk.types import FaceLandmarks, FittedMask, TalkMask
 
@@ -26,6 +27,14 @@ _INNER_LIP_PAIRS = ((191, 95), (80, 88), (81, 178), (82, 87), (13, 14), (312, 31
                     (310, 318), (415, 324))
 #: A mouth whose inner lips are less than this fraction of its width apart counts as closed.
 _CLOSED_MOUTH_GAP = 0.12
+#: The face's own depth is used only when the generic head shape (scaled, and tilted as the face is turned)
+#: explains this share of its variance: below it the landmark model is guessing.
+_OWN_DEPTH_MIN_R2 = 0.6
+#: A landmark whose own depth lies farther than this share of the face's width from that fit is an error
+#: of the model's, and takes the fit's depth instead.
+_OWN_DEPTH_OUTLIER = 0.2
+#: ... and when more than a tenth of them are such errors, none is trusted.
+_OWN_DEPTH_INLIERS = 0.9
 _EYELID_PAIRS = ((246, 7), (161, 144), (159, 145), (157, 153), (173, 155),
                  (466, 249), (388, 373), (386, 374), (384, 380), (398, 382))
 
@@ -172,7 +181,43 @@ def fit_to_landmarks(mask: TalkMask, landmarks: FaceLandmarks, image_size: tuple
         # A face far from the generic shape can cross the ring: widen it.
         guard = centre + (guard - centre) * 1.12
     _unfold(vertices, mask)
-    return _fitted(vertices, mask, image_size, origin, size, angle, "landmarks")
+    fitted = _fitted(vertices, mask, image_size, origin, size, angle, "landmarks")
+    return dataclasses.replace(fitted, depth_px=_own_depth(fitted, mask, landmarks))
+
+
+def _own_depth(fitted: FittedMask, mask: TalkMask, landmarks: FaceLandmarks) -> np.ndarray | None:
+    """Each vertex's depth from the face's own landmarks (pixels, 0 at the nose tip, larger farther), or
+    None where the landmark model is unsure of it.
+
+    The generic head shape, scaled in depth and tilted in x and y (a photo of a face turned aside has
+    its depth tilted so), is fitted to the landmarks' depth by least squares. When it explains less
+    than :data:`_OWN_DEPTH_MIN_R2` of the variance, the model's depth is noise and the generic shape
+    is used. Single landmarks farther than :data:`_OWN_DEPTH_OUTLIER` face widths from the fit (refitted
+    without them) take the fit's value; with more than a tenth of them so, none is trusted. The guard
+    ring keeps the generic depth: it does not move with the head.
+    """
+    if landmarks.depth_px is None or mask.depth is None:
+        return None
+    face = mask.landmark_ids >= 0
+    own = landmarks.depth_px[mask.landmark_ids[face]] - landmarks.depth_px[1]  # landmark 1 is the nose tip
+    generic = depth_px(fitted, mask)
+    xy = fitted.vertices_px[face]
+    width = float(np.ptp(xy[:, 0])) or 1.0
+    design = np.column_stack([generic[face], np.ones(len(xy)), (xy - xy.mean(axis=0)) / width])
+    if not np.isfinite(own).all():
+        return None
+    inliers = np.ones(len(own), bool)
+    for _ in range(3):  # refitted without the outliers, so one wild landmark cannot spoil the rest
+        coefficients, *_ = np.linalg.lstsq(design[inliers], own[inliers], rcond=None)
+        fit = design @ coefficients
+        inliers = np.abs(own - fit) <= _OWN_DEPTH_OUTLIER * width
+    spread = float(np.var(own[inliers])) if inliers.mean() >= _OWN_DEPTH_INLIERS else 0.0
+    if not (spread > 0 and coefficients[0] > 0
+            and 1.0 - float(np.var((own - fit)[inliers])) / spread >= _OWN_DEPTH_MIN_R2):
+        return None
+    depth = generic.copy()
+    depth[face] = np.where(inliers, own, fit)
+    return depth
 
 
 def _unfold(vertices: np.ndarray, mask: TalkMask, rounds: int = 40) -> None:

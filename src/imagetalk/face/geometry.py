@@ -102,10 +102,13 @@ def _mask_to_image(mask_xy: np.ndarray, origin: np.ndarray, size: np.ndarray, an
 
 
 def depth_px(fitted: FittedMask, mask: TalkMask) -> np.ndarray:
-    """Each vertex's depth in pixels on the fitted face: the generic mask's, scaled to the face's height.
+    """Each vertex's depth in pixels on the fitted face: its own (``fitted.depth_px``, from its landmarks)
+    where known, else the generic mask's, scaled to the face's height.
 
     Larger is farther; zeros for a mask made without depth (the head then turns flat).
     """
+    if fitted.depth_px is not None:
+        return np.asarray(fitted.depth_px, np.float64)
     if mask.depth is None:
         return np.zeros(len(fitted.vertices_px))
     return np.asarray(mask.depth, np.float64) * fitted.size_norm[1] * fitted.image_size_px[1]

@@ -315,7 +315,8 @@ class FaceMeshModels:
             # Keep the first fit if the second crop lost the face.
             if presence2 >= MIN_PRESENCE:
                 pts, presence = pts2, presence2
-        return FaceLandmarks(points_px=pts[:, :2].copy(), score=presence, box_px=tuple(float(v) for v in det.box_px))
+        return FaceLandmarks(points_px=pts[:, :2].copy(), score=presence, box_px=tuple(float(v) for v in det.box_px),
+                             depth_px=pts[:, 2].copy())
 
 
 def _run_detector(interp: Interpreter, anchors: np.ndarray, spec: _DetectorSpec, image_rgb: np.ndarray

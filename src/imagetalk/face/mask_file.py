@@ -33,7 +33,8 @@ def save_fitted_mask(fitted: FittedMask, path: str | os.PathLike[str]) -> None:
     vertices in pixels of ``image_size`` (written with every digit, so a
     mask read back on the same image is exactly the one saved), and the face
     box's base and size in normalized image coordinates (paper Figure 2), and the irises when the mask
-    has them (read back as ``source="file"``, so they are kept instead of found again).
+    has them (read back as ``source="file"``, so they are kept instead of found again), and the face's own
+    depth when it has one.
     """
     width, height = fitted.image_size_px
     payload = {
@@ -50,6 +51,8 @@ def save_fitted_mask(fitted: FittedMask, path: str | os.PathLike[str]) -> None:
         payload["irises"] = [None if iris is None else {"centre": [float(v) for v in iris.centre_px],
                                                         "radius": float(iris.radius_px)}
                              for iris in fitted.irises]
+    if fitted.depth_px is not None:
+        payload["depth"] = np.asarray(fitted.depth_px, dtype=np.float64).tolist()
     with atomic_path(path) as temp:
         temp.write_text(json.dumps(payload, indent=None, allow_nan=False) + "\n", encoding="utf-8")
 
@@ -136,7 +139,22 @@ def load_fitted_mask(path: str | os.PathLike[str], mask: TalkMask, image_size: t
     irises = _irises(raw.get("irises"), scale, name, again)
     return FittedMask(vertices_px=vertices, triangles=mask.triangles, image_size_px=(width, height),
                       base_norm=(base[0], base[1]), size_norm=(size[0], size[1]), angle_rad=angle,
-                      source="file", irises=irises)
+                      source="file", irises=irises, depth_px=_depth(raw.get("depth"), len(vertices), scale[1],
+                                                                    name, again))
+
+
+def _depth(raw: object, count: int, scale: float, name: str, again: str) -> np.ndarray | None:
+    """The file's per-vertex depth, scaled to this image (as the generic depth scales with the face's
+    height); None when it has none."""
+    if raw is None:
+        return None
+    depth = _floats(raw, "depth", name, again)
+    with np.errstate(over="ignore"):
+        depth = depth * scale
+    if depth.shape != (count,) or not np.isfinite(depth).all():
+        raise MaskFileError(f"mask file {name!r} has a depth that is not one finite number per vertex (field "
+                            f"'depth'); {again}")
+    return depth
 
 
 def _irises(raw: object, scale: tuple[float, float], name: str, again: str) -> tuple[Iris | None, ...]:

@@ -94,4 +94,5 @@ def _map_back(face: FaceLandmarks, scale: float, offset: np.ndarray) -> FaceLand
     pts = (face.points_px - offset) / scale
     x, y, w, h = face.box_px
     box = ((x - offset[0]) / scale, (y - offset[1]) / scale, w / scale, h / scale)
-    return FaceLandmarks(points_px=pts, score=face.score, box_px=tuple(float(v) for v in box))
+    depth = None if face.depth_px is None else face.depth_px / scale
+    return FaceLandmarks(points_px=pts, score=face.score, box_px=tuple(float(v) for v in box), depth_px=depth)

@@ -119,7 +119,8 @@ def _whole_image_pass(base: np.ndarray, factor: int, long_side: int) -> list[Fac
     small, back = _resized(base, factor, size) if scale < 1.0 else (base, np.array([factor, factor], float))
     return [FaceLandmarks(points_px=face.points_px * back, score=face.score,
                           box_px=(face.box_px[0] * back[0], face.box_px[1] * back[1],
-                                  face.box_px[2] * back[0], face.box_px[3] * back[1]))
+                                  face.box_px[2] * back[0], face.box_px[3] * back[1]),
+                          depth_px=None if face.depth_px is None else face.depth_px * float(np.sqrt(back.prod())))
             for face in find_faces(small)]
 
 
