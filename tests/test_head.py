@@ -129,9 +129,11 @@ def _commanded(times_s: np.ndarray) -> np.ndarray:
     return out
 
 
-def _nose_figures(video: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _nose_figures(video: Path, eye_line: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per decoded frame: its time, the nose tip's offset from the cheeks' midpoint (face widths) and the nose
-    tip's height between the eye line and the chin (0 at the eyes, 1 at the chin)."""
+    tip's height between the eye line and the chin (0 at the eyes, 1 at the chin), or with ``eye_line`` the eye
+    line's height in the frame in eye distances (the head turns down about a point behind the face, so its
+    front goes down; neither the jaw nor the lips move it, as they move the nose tip and the chin)."""
     import av
 
     from imagetalk.face.landmarks import find_faces
@@ -148,7 +150,8 @@ def _nose_figures(video: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             eyes_y = p[[33, 133, 263, 362], 1].mean()
             times.append(float(frame.time))
             across.append((p[1, 0] - (p[234, 0] + p[454, 0]) / 2) / width)
-            down.append((p[1, 1] - eyes_y) / (p[152, 1] - eyes_y))
+            eyes = np.hypot(*(p[[263, 362]].mean(axis=0) - p[[33, 133]].mean(axis=0)))
+            down.append(eyes_y / eyes if eye_line else (p[1, 1] - eyes_y) / (p[152, 1] - eyes_y))
     return np.array(times), np.array(across), np.array(down)
 
 
@@ -197,3 +200,113 @@ def test_pose_holds_the_head_and_bad_values_say_so_in_one_line() -> None:
         with pytest.raises(SettingsError, match="--pose") as error:
             LifeSettings(pose=parse_pose(text))
         assert "\n" not in str(error.value)
+
+
+# --------------------------------------------------------------------------- nods that follow the speech
+
+def _syllables(lengths_s, tones="1", gap_after=()):
+    """Timed syllables of the given lengths, back to back, with a 0.4 s pause after the given indices."""
+    from imagetalk.types import TimedSyllable
+
+    out, t = [], 0.5
+    for i, length in enumerate(lengths_s):
+        out.append(TimedSyllable("字", f"ma{tones[i % len(tones)]}", t, t + length, ("open",)))
+        t += length + (0.4 if i in gap_after else 0.0)
+    return tuple(out)
+
+
+def test_nods_fall_on_phrase_ends_and_stressed_syllables_3_to_7_degrees_deep() -> None:
+    from imagetalk.animate.head import speech_nods
+
+    lengths = [0.18] * 40
+    lengths[5] = lengths[17] = 0.3  # two long syllables: stressed
+    syllables = _syllables(lengths, gap_after=(11, 23, 39))
+    ends = [syllables[i].end_s for i in (11, 23, 39)]
+    finals = stressed = 0
+    for seed in range(200):
+        nods = speech_nods(syllables, ends, seed)
+        assert all(3.0 <= n.depth_deg <= 7.0 for n in nods)
+        assert all(b.time_s - a.time_s >= 0.9 for a, b in zip(nods, nods[1:], strict=False))
+        on = {round(n.time_s, 6) for n in nods}
+        for i, syllable in enumerate(syllables):
+            if round(syllable.start_s + (syllable.end_s - syllable.start_s) / 3, 6) in on:
+                assert i in (11, 23, 39, 5, 17)  # nowhere else
+        finals += sum(n.final for n in nods)
+        stressed += sum(not n.final for n in nods)
+    assert 0.7 <= finals / 600 <= 0.9
+    assert 0.35 <= stressed / 400 <= 0.55
+    # A neutral-tone syllable is never stressed, however long.
+    neutral = _syllables(lengths, tones="5", gap_after=())
+    assert all(n.final for seed in range(50) for n in speech_nods(neutral, [], seed))
+
+
+def test_more_speech_keeps_the_nods_of_its_beginning() -> None:
+    from imagetalk.animate.head import speech_nods
+
+    lengths = [0.18, 0.2, 0.3, 0.17, 0.19, 0.35, 0.2, 0.18] * 4
+    syllables = _syllables(lengths, gap_after=(7, 15, 23, 31))
+    ends = [syllables[i].end_s for i in (7, 15, 23, 31)]
+    for seed in range(20):
+        whole = speech_nods(syllables, ends, seed)
+        first = speech_nods(syllables[:16], ends[:2], seed)
+        assert whole[:len(first)] == first
+
+
+def test_the_head_curve_carries_the_nods_scaled_by_head_strength() -> None:
+    import dataclasses as dc
+
+    from imagetalk.animate.head import _nod_shape, head_curve, speech_nods
+    from imagetalk.animate.life import LifeSettings, add_life, phrase_spans
+    from imagetalk.types import MouthKey, Timeline
+
+    syllables = _syllables([0.2] * 30, gap_after=(9, 19, 29))
+    timeline = Timeline(syllables[-1].end_s + 1.0, (MouthKey(0.0, "rest"),), syllables=syllables)
+    nods = speech_nods(syllables, [end for _s, end in phrase_spans(timeline)], 4)
+    assert nods
+    for strength in (1.0, 2.0):
+        settings = LifeSettings(head=strength, gaze="off")
+        lively = add_life(timeline, settings, seed=4)
+        drift = head_curve(timeline.duration_s, 4, strength, [(s.start_s, s.end_s) for s in syllables])
+        times = np.array([k.time_s for k in lively.head])
+        expected = sum(strength * n.depth_deg * _nod_shape(times, n.time_s) for n in nods)
+        nodding = np.array([k.pitch for k in lively.head]) - np.array([k.pitch for k in drift])
+        np.testing.assert_allclose(nodding, np.clip(np.array([k.pitch for k in drift]) + expected, -10, 10)
+                                   - np.array([k.pitch for k in drift]), atol=1e-9)
+        assert nodding.max() >= 2.5 * strength
+    assert add_life(timeline, dc.replace(LifeSettings(head=0.0)), seed=4).head == ()
+
+
+@pytest.mark.slow
+def test_the_video_s_eyes_dip_with_the_nods(tmp_path: Path) -> None:
+    """A natural run: the eyes, found by the landmark model on the decoded frames, go down when the
+    timeline's pitch does, and at the nods."""
+    import json
+
+    from test_eyes import _say
+
+    from imagetalk.animate.head import head_at
+
+    text = "今天天氣很好。我們一起去公園散步吧。你看那邊的湖水多麼清澈。山上的樹也都綠了。"
+    video, timeline = _say(tmp_path, _photo("smile_teeth_biden.jpg"), "--gaze", "off", "--jitter", "0", "--no-blink",
+                           "--seed", "2", text=text)
+    written = json.loads(timeline.read_text(encoding="utf-8"))
+    from imagetalk.animate.export import timeline_from_json
+    from imagetalk.animate.head import speech_nods
+    from imagetalk.animate.life import phrase_spans
+
+    replayed = timeline_from_json(written)
+    nods = speech_nods(replayed.syllables, [end for _s, end in phrase_spans(replayed)], replayed.seed)
+    assert len(nods) >= 2
+    times, _across, down = _nose_figures(video, eye_line=True)
+    pitch = np.array([head_at(replayed.head, t)[1] for t in times])
+    r = np.corrcoef(pitch, down)[0, 1]
+
+    def mean(start: float, end: float) -> float:
+        return float(down[(times >= start) & (times <= end)].mean())
+
+    # Deepest against just before the nod began, each averaged over a few frames (the landmark model's eyes
+    # wander by about 0.02 eye distances from frame to frame).
+    dips = np.array([mean(n.time_s - 0.07, n.time_s + 0.07) - mean(n.time_s - 0.45, n.time_s - 0.25) for n in nods])
+    print(f"pitch r {r:.3f}; the eyes' dips at the nods {np.round(dips, 4).tolist()} eye distances")
+    assert r >= 0.7
+    assert np.median(dips) > 0.02 and (dips > 0).mean() >= 0.6

@@ -6,6 +6,7 @@ depth by them, and the eyes counter-rotate against the turn (:func:`eye_directio
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -13,11 +14,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from imagetalk.animate.gaze import follow_turn_deg, gaze_at
-from imagetalk.types import GazeKey, HeadKey, Timeline
+from imagetalk.types import GazeKey, HeadKey, TimedSyllable, Timeline
 
 __all__ = ["HEAD_SAMPLE_HZ", "HEAD_LIMIT_DEG", "head_curve", "head_at", "head_pose", "old_head_degrees", "HeadShape",
            "head_shape", "turn_in_depth", "PIVOT_BEHIND", "SAFE_TURN_DEG", "move_head", "head_turn_deg",
-           "eye_direction", "follow_gaze"]
+           "eye_direction", "follow_gaze", "Nod", "speech_nods", "add_nods"]
 
 HEAD_SAMPLE_HZ = 20.0
 #: How far the head turns at strength 1 (degrees of yaw, pitch and roll, before the speaking boost).
@@ -34,6 +35,15 @@ HEAD_LIMIT_DEG = 14.0
 PIVOT_BEHIND = 0.7
 #: Turns up to this yaw and pitch (degrees) fold no triangle of the face (:func:`head_shape`).
 SAFE_TURN_DEG = (14.0, 10.0)
+#: Nods at head strength 1, degrees down: talking people nod 3-7° (Ishi et al. 2014).
+_NOD_DEG = (3.0, 7.0)
+#: A nod goes down in 0.2 s and comes back in 0.3 s, deepest a third of the way into its syllable.
+_NOD_DOWN_S, _NOD_UP_S, _NOD_AT = 0.2, 0.3, 1.0 / 3.0
+#: Phrase-final syllables nod with this chance, stressed ones with the second; nods are at least 0.9 s apart.
+_NOD_CHANCE_FINAL, _NOD_CHANCE_STRESSED, _NOD_CLEAR_S = 0.8, 0.45, 0.9
+#: A full-tone syllable this much longer than the median of the eight before it is stressed (Mandarin
+#: stress shows as length); the window looks back only, so later speech cannot change earlier nods.
+_STRESS_LENGTH, _STRESS_WINDOW = 1.25, 8
 
 
 def head_curve(duration_s: float, seed: int, strength: float,
@@ -283,7 +293,7 @@ def follow_gaze(head: tuple[HeadKey, ...], gaze: Sequence[GazeKey], strength: fl
 
     A gaze shift of 15° or more turns the head 15 % of the way with it, at head strength 1 or more (less
     at a weaker strength; none at 0, or with no curve): about 3° for a 20° glance. The sum stays within
-    :data:`HEAD_LIMIT_DEG`.
+    :data:`SAFE_TURN_DEG`.
     """
     if not head or not gaze:
         return head
@@ -291,5 +301,83 @@ def follow_gaze(head: tuple[HeadKey, ...], gaze: Sequence[GazeKey], strength: fl
     turn = follow_turn_deg(gaze, values[:, 0], _FOLLOW_DEG, _FOLLOW_SHARE * min(1.0, strength))
     values[:, 1] += turn[:, 0]
     values[:, 2] -= turn[:, 1]
-    values[:, 1:3] = np.clip(values[:, 1:3], -HEAD_LIMIT_DEG, HEAD_LIMIT_DEG)
+    values[:, 1:3] = np.clip(values[:, 1:3], -np.array(SAFE_TURN_DEG), SAFE_TURN_DEG)
     return tuple(HeadKey(*map(float, row)) for row in values)
+
+
+@dataclass(frozen=True)
+class Nod:
+    """A nod of the head: down by ``depth_deg`` at strength 1, deepest at ``time_s``.
+
+    Attributes
+    ----------
+    time_s : float
+        When the head is lowest.
+    depth_deg : float
+        How far it goes down, degrees of pitch, at head strength 1.
+    final : bool
+        On a phrase's last syllable (else on a stressed one).
+    """
+
+    time_s: float
+    depth_deg: float
+    final: bool
+
+
+def speech_nods(syllables: Sequence[TimedSyllable], phrase_ends_s: Sequence[float], seed: int) -> tuple[Nod, ...]:
+    """The nods that go with the speech: on phrase-final syllables and on stressed ones.
+
+    A syllable ending where a phrase ends nods with chance 0.8, a stressed one (full tone, at least
+    1.25 times the median length of the eight syllables before it) with chance 0.45; no two nods are
+    closer than 0.9 s. Each is 3-7° deep, seeded, deepest a third of the way into its syllable.
+    One random draw per syllable, in order, and no look ahead: a longer utterance keeps the nods of
+    its beginning.
+
+    Parameters
+    ----------
+    syllables : sequence of TimedSyllable
+        In time order.
+    phrase_ends_s : sequence of float
+        Where phrases end (:func:`imagetalk.animate.life.phrase_spans`).
+    seed : int
+
+    Returns
+    -------
+    tuple of Nod
+    """
+    rng = np.random.default_rng([seed, 29])
+    draws = rng.random((len(syllables), 2))
+    ends = np.asarray(sorted(phrase_ends_s), np.float64)
+    lengths = [s.end_s - s.start_s for s in syllables]
+    nods: list[Nod] = []
+    for index, (syllable, (chance, depth)) in enumerate(zip(syllables, draws, strict=True)):
+        final = bool(len(ends)) and bool(np.min(np.abs(ends - syllable.end_s)) < 1e-6)
+        before = lengths[max(0, index - _STRESS_WINDOW):index]
+        stressed = (not syllable.spoken.endswith("5") and len(before) >= 2
+                    and lengths[index] >= _STRESS_LENGTH * float(np.median(before)))
+        wanted = _NOD_CHANCE_FINAL if final else _NOD_CHANCE_STRESSED if stressed else 0.0
+        at = syllable.start_s + _NOD_AT * lengths[index]
+        if chance < wanted and (not nods or at - nods[-1].time_s >= _NOD_CLEAR_S):
+            nods.append(Nod(float(at), float(_NOD_DEG[0] + (_NOD_DEG[1] - _NOD_DEG[0]) * depth), final))
+    return tuple(nods)
+
+
+def _nod_shape(times: np.ndarray, at: float) -> np.ndarray:
+    """0 to 1: down in :data:`_NOD_DOWN_S` to 1 at ``at``, back up in :data:`_NOD_UP_S` (raised cosines)."""
+    u = times - at
+    down = np.sin(0.5 * math.pi * np.clip(1.0 + u / _NOD_DOWN_S, 0.0, 1.0)) ** 2
+    up = np.cos(0.5 * math.pi * np.clip(u / _NOD_UP_S, 0.0, 1.0)) ** 2
+    return np.where(u < 0, down, up) * ((u > -_NOD_DOWN_S) & (u < _NOD_UP_S))
+
+
+def add_nods(head: tuple[HeadKey, ...], nods: Sequence[Nod], strength: float) -> tuple[HeadKey, ...]:
+    """The head curve with its nods added to the pitch, each ``strength`` times as deep, the pitch kept
+    within :data:`SAFE_TURN_DEG`. No curve (strength 0) stays none."""
+    if not head or not nods or strength <= 0:
+        return head
+    times = np.array([k.time_s for k in head])
+    pitch = np.array([k.pitch for k in head])
+    for nod in nods:
+        pitch = pitch + strength * nod.depth_deg * _nod_shape(times, nod.time_s)
+    pitch = np.clip(pitch, -SAFE_TURN_DEG[1], SAFE_TURN_DEG[1])
+    return tuple(dataclasses.replace(k, pitch=float(p)) for k, p in zip(head, pitch, strict=True))

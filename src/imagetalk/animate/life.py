@@ -24,6 +24,7 @@ import numpy as np
 from imagetalk.animate.gaze import GAZE_MODES, check_look, gaze_keys, gaze_shifts
 from imagetalk.animate.head import (
     HEAD_SAMPLE_HZ,
+    add_nods,
     eye_direction,
     follow_gaze,
     head_at,
@@ -32,6 +33,7 @@ from imagetalk.animate.head import (
     head_shape,
     head_turn_deg,
     move_head,
+    speech_nods,
 )
 from imagetalk.errors import SettingsError
 from imagetalk.options import check_options, option
@@ -281,7 +283,8 @@ def add_life(timeline: Timeline, settings: LifeSettings, seed: int) -> Timeline:
 
     The gaze uses the talking statistics while speaking (pauses under 2 s included) and the listening ones else
     (:func:`imagetalk.animate.gaze.gaze_keys`). Blinks cluster at phrase ends and after gaze shifts of 10°
-    or more (:func:`coupled_blinks`); shifts of 15° or more turn the head a little the same way.
+    or more (:func:`coupled_blinks`); shifts of 15° or more turn the head a little the same way. The head nods
+    on phrase-final and stressed syllables (:func:`imagetalk.animate.head.speech_nods`) over its slow drift.
     """
     speaking = [(s.start_s, s.end_s) for s in timeline.syllables]
     phrases = phrase_spans(timeline)
@@ -291,7 +294,9 @@ def add_life(timeline: Timeline, settings: LifeSettings, seed: int) -> Timeline:
     if settings.pose is not None:  # held: one key holds for the whole timeline
         head: tuple[HeadKey, ...] = (HeadKey(0.0, *map(float, settings.pose)),)
     else:
-        head = follow_gaze(head_curve(timeline.duration_s, seed, settings.head, speaking), gaze, settings.head)
+        curve = head_curve(timeline.duration_s, seed, settings.head, speaking)
+        nods = speech_nods(timeline.syllables, [end for _start, end in phrases], seed)
+        head = follow_gaze(add_nods(curve, nods, settings.head), gaze, settings.head)
     return dataclasses.replace(
         timeline,
         blinks_s=tuple(float(t) for t in blinks) if settings.blink else (),
