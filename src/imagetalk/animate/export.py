@@ -11,7 +11,8 @@ import json
 import math
 import struct
 import zlib
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -23,7 +24,8 @@ from imagetalk.errors import TimelineFileError
 from imagetalk.types import EmotionSegment, GazeKey, HeadKey, MouthKey, TimedSyllable, Timeline
 
 __all__ = ["TIMELINE_FORMAT", "TIMELINE_VERSION", "timeline_to_json", "timeline_from_json", "visemes_tsv",
-           "RHUBARB_SHAPES", "encode_params", "decode_params", "params_json"]
+           "RHUBARB_SHAPES", "PARAMS_POSE", "ParamStream", "encode_params", "read_params", "decode_params",
+           "params_json"]
 
 TIMELINE_FORMAT = "imagetalk.timeline"
 #: The longest timeline a file may hold: four hours.
@@ -214,8 +216,41 @@ def visemes_tsv(timeline: Timeline) -> str:
     return "\n".join(lines) + "\n"
 
 
-def encode_params(offsets_px: Iterable[np.ndarray], fps: int) -> bytes:
-    """Per-frame vertex offsets, quantized to 1/8 px, delta-coded and compressed.
+#: The head pose each frame of the stream carries after its offsets, in :func:`imagetalk.animate.head.head_pose`'s
+#: order, and the quantization step of each: 0.01° for the turns, the offsets' 1/8 px for the shift.
+PARAMS_POSE: tuple[str, ...] = ("yaw", "pitch", "roll", "x", "y")
+_PARAMS_POSE_STEP = (0.01, 0.01, 0.01, _PARAMS_STEP_PX, _PARAMS_STEP_PX)
+
+
+@dataclass(frozen=True, eq=False)
+class ParamStream:
+    """A decoded parameter stream (:func:`read_params`).
+
+    Attributes
+    ----------
+    header : dict
+        ``fps``, ``frames``, ``vertices``, ``step_px`` and, in a stream with the head pose, ``pose`` (its names)
+        and ``pose_step`` (degrees, degrees, degrees, pixels, pixels).
+    offsets_px : (F, V, 2) float array
+        Each frame's vertex positions minus the neutral ones, in image pixels (head motion included).
+    poses : (F, 5) float array or None
+        Each frame's head pose, ``(yaw_deg, pitch_deg, roll_deg, x_px, y_px)`` as
+        :func:`imagetalk.animate.head.head_pose` gives it; ``None`` for a stream written before the pose was
+        carried (it does not say how the head was turned, which is not the same as a still head).
+    """
+
+    header: dict[str, Any]
+    offsets_px: np.ndarray
+    poses: np.ndarray | None
+
+
+def _quantized(values: np.ndarray, steps: np.ndarray | float) -> np.ndarray:
+    return np.round(values / steps).astype(np.int32)
+
+
+def encode_params(offsets_px: Iterable[np.ndarray], fps: int,
+                  poses: Iterable[Sequence[float]] | None = None) -> bytes:
+    """Per-frame vertex offsets (and head poses), quantized, delta-coded and compressed.
 
     Parameters
     ----------
@@ -223,38 +258,93 @@ def encode_params(offsets_px: Iterable[np.ndarray], fps: int) -> bytes:
         Each frame's vertex positions minus the neutral ones, in image pixels.
     fps : int
         Frames per second.
+    poses : iterable of (yaw_deg, pitch_deg, roll_deg, x_px, y_px), optional
+        Each frame's head pose (:func:`imagetalk.animate.head.head_pose`), one per offset frame; quantized to
+        0.01° and 1/8 px. Without it the stream is written as before the pose was carried.
 
     Returns
     -------
     bytes
-        ``ITPS`` magic, a JSON header length and header, then zlib-compressed
-        int16 frame-to-frame differences.
+        ``ITPS`` magic, a JSON header length and header, then zlib-compressed int16 frame-to-frame differences:
+        per frame the ``V * 2`` offsets, then (with ``poses``) the five pose values.
+
+    Raises
+    ------
+    ValueError
+        If ``poses`` has not one pose per frame.
     """
+    pose_steps = np.array(_PARAMS_POSE_STEP)
+    frames: Iterable[tuple[np.ndarray, Any]] = (zip(offsets_px, poses, strict=True) if poses is not None
+                                                else ((frame, None) for frame in offsets_px))
     previous: np.ndarray | None = None
     chunks = []
     count = vertices = 0
-    for frame in offsets_px:
-        quantized = np.round(np.asarray(frame) / _PARAMS_STEP_PX).astype(np.int32)
+    for frame, pose in frames:
+        offsets = _quantized(np.asarray(frame, dtype=float), _PARAMS_STEP_PX)
+        quantized = offsets.ravel()
+        if pose is not None:
+            # The pose rides in the same record as the offsets, so a receiver can still draw frame by frame.
+            quantized = np.concatenate([quantized, _quantized(np.asarray(pose, dtype=float), pose_steps)])
         delta = quantized if previous is None else quantized - previous
         chunks.append(np.clip(delta, -32768, 32767).astype("<i2").tobytes())
-        previous, count, vertices = quantized, count + 1, len(quantized)
-    header = json.dumps({"fps": fps, "frames": count, "vertices": vertices, "step_px": _PARAMS_STEP_PX}).encode()
-    return _PARAMS_MAGIC + struct.pack("<I", len(header)) + header + zlib.compress(b"".join(chunks), 9)
+        previous, count, vertices = quantized, count + 1, len(offsets)
+    header: dict[str, Any] = {"fps": fps, "frames": count, "vertices": vertices, "step_px": _PARAMS_STEP_PX}
+    if poses is not None:
+        header |= {"pose": list(PARAMS_POSE), "pose_step": list(_PARAMS_POSE_STEP)}
+    data = json.dumps(header).encode()
+    return _PARAMS_MAGIC + struct.pack("<I", len(data)) + data + zlib.compress(b"".join(chunks), 9)
+
+
+def read_params(data: bytes) -> ParamStream:
+    """Read :func:`encode_params`' output back: header, offsets and, if the stream carries them, head poses.
+
+    Raises
+    ------
+    TimelineFileError
+        If ``data`` is not a parameter stream, or is cut short or damaged.
+    """
+    if data[:4] != _PARAMS_MAGIC:
+        raise TimelineFileError("not an Image Talk parameter stream (no ITPS magic)")
+    try:
+        (length,) = struct.unpack("<I", data[4:8])
+        header = json.loads(data[8:8 + length])
+        frames, vertices = int(header["frames"]), int(header["vertices"])
+        pose = header.get("pose")  # a stream older than the pose has none
+        width = 2 * vertices + (len(pose) if pose else 0)
+        deltas = np.frombuffer(zlib.decompress(data[8 + length:]), dtype="<i2").astype(np.int32)
+        values = np.cumsum(deltas.reshape(frames, width), axis=0)
+        offsets = values[:, :2 * vertices].reshape(frames, vertices, 2) * float(header["step_px"])
+        poses = values[:, 2 * vertices:] * np.array(header["pose_step"], dtype=float) if pose else None
+    except (struct.error, ValueError, KeyError, TypeError, zlib.error) as error:
+        raise TimelineFileError(f"the parameter stream is cut short or damaged ({error}); write it again with "
+                                "--params") from None
+    return ParamStream(header, offsets, poses)
 
 
 def decode_params(data: bytes) -> tuple[dict[str, Any], np.ndarray]:
-    """Read :func:`encode_params`' output back: the header and (frames, V, 2) offsets in pixels."""
-    if data[:4] != _PARAMS_MAGIC:
-        raise TimelineFileError("not an Image Talk parameter stream (no ITPS magic)")
-    (length,) = struct.unpack("<I", data[4:8])
-    header = json.loads(data[8:8 + length])
-    deltas = np.frombuffer(zlib.decompress(data[8 + length:]), dtype="<i2").astype(np.int32)
-    deltas = deltas.reshape(header["frames"], header["vertices"], 2)
-    return header, np.cumsum(deltas, axis=0) * header["step_px"]
+    """Read :func:`encode_params`' output back: the header and (frames, V, 2) offsets in pixels.
+
+    :func:`read_params` gives the head poses too.
+    """
+    stream = read_params(data)
+    return stream.header, stream.offsets_px
 
 
-def params_json(offsets_px: Iterable[np.ndarray], fps: int) -> dict[str, Any]:
-    """The same stream as JSON: per frame, the quantized offsets as integers of 1/8 px."""
-    frames = [np.round(np.asarray(f) / _PARAMS_STEP_PX).astype(int).ravel().tolist() for f in offsets_px]
-    return {"fps": fps, "step_px": _PARAMS_STEP_PX, "vertices": len(frames[0]) // 2 if frames else 0,
-            "frames": frames}
+def params_json(offsets_px: Iterable[np.ndarray], fps: int,
+                poses: Iterable[Sequence[float]] | None = None) -> dict[str, Any]:
+    """The same stream as JSON: per frame, the quantized offsets as integers of 1/8 px.
+
+    With ``poses``, ``"head"`` holds each frame's ``[yaw, pitch, roll, x, y]`` as integers of ``"pose_step"``
+    (0.01°, 0.01°, 0.01°, 1/8 px, 1/8 px).
+    """
+    offsets = [np.asarray(f, dtype=float) for f in offsets_px]
+    frames = [_quantized(f, _PARAMS_STEP_PX).ravel().tolist() for f in offsets]
+    result: dict[str, Any] = {"fps": fps, "step_px": _PARAMS_STEP_PX,
+                              "vertices": len(frames[0]) // 2 if frames else 0, "frames": frames}
+    if poses is not None:
+        steps = np.array(_PARAMS_POSE_STEP)
+        head = [_quantized(np.asarray(p, dtype=float), steps).tolist() for p in poses]
+        if len(head) != len(frames):
+            raise ValueError(f"{len(head)} head poses for {len(frames)} frames; give one per frame")
+        result |= {"pose": list(PARAMS_POSE), "pose_step": list(_PARAMS_POSE_STEP), "head": head}
+    return result
