@@ -30,9 +30,8 @@ import numpy as np
 
 from imagetalk.animate.algebra import concat, first_change_s, shift, shift_spans, since, with_mouth
 from imagetalk.animate.emotion import EMOTIONS
-from imagetalk.animate.export import encode_params, params_json, timeline_from_json, timeline_to_json, visemes_tsv
-from imagetalk.animate.head import head_pose
-from imagetalk.animate.life import LifeSettings, add_life
+from imagetalk.animate.export import params_file, timeline_from_json, timeline_to_json, visemes_tsv
+from imagetalk.animate.life import LifeSettings, add_life, head_pose
 from imagetalk.animate.timing import TimingRules, build_timeline, shaping_lead_s
 from imagetalk.animate.visemes import viseme
 from imagetalk.errors import FaceNotFoundError, ImageInputError, TimelineFileError, VoiceError
@@ -62,7 +61,7 @@ __all__ = [
     "read_face", "phone_photo_kind", "fit_face", "expression_pool",
     "voices", "list_voices", "ensure_neural_weights", "record_pool", "check_pool",
     "speak", "speak_stream", "pad_speech", "lead_for", "speak_padded", "animate", "idle_timeline",
-    "frame_times", "frames", "offsets", "head_poses", "say", "video_of", "replay", "load_timeline",
+    "frames", "offsets", "say", "video_of", "replay", "load_timeline",
     "shift", "shift_spans", "concat", "with_mouth", "since", "first_change_s",
     "write_exports", "items_json", "reading_line", "decode_text", "save_mask", "save_preview",
 ]
@@ -149,8 +148,8 @@ class Video:
         return offsets(self, self.view)
 
     def head_poses(self) -> Iterator[tuple[float, float, float, float, float]]:
-        """Each frame's head pose, ``(yaw_deg, pitch_deg, roll_deg, x_px, y_px)``, at the offsets' frame times."""
-        return head_poses(self)
+        """Each frame's ``(yaw_deg, pitch_deg, roll_deg, x_px, y_px)`` (:func:`head_pose`), at the offsets' times."""
+        return (head_pose(self.timeline.head, index / self.fps) for index in range(self.n_frames))
 
     def save(self, path: str | os.PathLike[str], progress: bool = False) -> Path:
         """Write it (atomically) as the name says: .mp4 .mov .mkv .webm .gif, or ``frames/`` (PNGs and a WAV)."""
@@ -370,16 +369,11 @@ def _sentence_emotions(speech: Speech, emotions: tuple[tuple[str, float], ...]) 
                  for (start, end), (name, strength) in zip(itertools.pairwise(bounds), emotions, strict=False))
 
 
-def frame_times(video: Video) -> Iterator[float]:
-    """The time of every frame of ``video`` in seconds: frames, offsets and head poses all sample these."""
-    return (index / video.fps for index in range(video.n_frames))
-
-
 def frames(video: Video, view: FaceView | None = None) -> Iterator[np.ndarray]:
     """Every frame of ``video``, in order, drawn by ``view`` (the video's own if ``None``)."""
     view = view or video.view
-    for time_s in frame_times(video):
-        yield view.frame(video.timeline, time_s)
+    for index in range(video.n_frames):
+        yield view.frame(video.timeline, index / video.fps)
 
 
 def offsets(video: Video, view: FaceView | None = None) -> Iterator[np.ndarray]:
@@ -387,15 +381,8 @@ def offsets(video: Video, view: FaceView | None = None) -> Iterator[np.ndarray]:
     the parameter stream carry instead of pixels."""
     view = view or video.view
     neutral = video.face.mask.vertices_px
-    for time_s in frame_times(video):
-        yield view.pose(video.timeline, time_s) - neutral
-
-
-def head_poses(video: Video) -> Iterator[tuple[float, float, float, float, float]]:
-    """Each frame's head pose, ``(yaw_deg, pitch_deg, roll_deg, x_px, y_px)`` (:func:`head_pose`), at the
-    times :func:`offsets` samples: what the parameter stream carries next to them."""
-    for time_s in frame_times(video):
-        yield head_pose(video.timeline.head, time_s)
+    for index in range(video.n_frames):
+        yield view.pose(video.timeline, index / video.fps) - neutral
 
 
 def say(image: str | os.PathLike[str] | np.ndarray | Face, text: str, settings: Settings = Settings(),
@@ -490,12 +477,9 @@ def write_exports(video: Video, timeline_path: str | None = None, visemes_path: 
         with atomic_path(visemes_path) as temp:
             temp.write_text(visemes_tsv(video.timeline), encoding="utf-8")
     if params_path:
+        data = params_file(video.offsets(), video.fps, video.head_poses(), str(params_path).endswith(".json"))
         with atomic_path(params_path) as temp:
-            if str(params_path).endswith(".json"):
-                temp.write_text(json.dumps(params_json(video.offsets(), video.fps, video.head_poses())),
-                                encoding="utf-8")
-            else:
-                temp.write_bytes(encode_params(video.offsets(), video.fps, video.head_poses()))
+            temp.write_bytes(data)
 
 
 def save_mask(face: Face, path: str | os.PathLike[str]) -> None:

@@ -25,7 +25,7 @@ from imagetalk.types import EmotionSegment, GazeKey, HeadKey, MouthKey, TimedSyl
 
 __all__ = ["TIMELINE_FORMAT", "TIMELINE_VERSION", "timeline_to_json", "timeline_from_json", "visemes_tsv",
            "RHUBARB_SHAPES", "PARAMS_POSE", "ParamStream", "encode_params", "read_params", "decode_params",
-           "params_json"]
+           "params_json", "params_file"]
 
 TIMELINE_FORMAT = "imagetalk.timeline"
 #: The longest timeline a file may hold: four hours.
@@ -348,3 +348,12 @@ def params_json(offsets_px: Iterable[np.ndarray], fps: int,
             raise ValueError(f"{len(head)} head poses for {len(frames)} frames; give one per frame")
         result |= {"pose": list(PARAMS_POSE), "pose_step": list(_PARAMS_POSE_STEP), "head": head}
     return result
+
+
+def params_file(offsets_px: Iterable[np.ndarray], fps: int, poses: Iterable[Sequence[float]] | None = None,
+                as_json: bool = False) -> bytes:
+    """The parameter stream as a file's bytes: :func:`encode_params`, or with ``as_json`` :func:`params_json`
+    (ASCII JSON) for ``--params OUT.json``."""
+    if as_json:
+        return json.dumps(params_json(offsets_px, fps, poses)).encode()
+    return encode_params(offsets_px, fps, poses)
