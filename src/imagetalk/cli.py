@@ -127,8 +127,8 @@ def _output_arguments(command: argparse.ArgumentParser) -> None:
                          "(syllables, mouth keys, blinks, head curve, emotions, gaze)")
     command.add_argument("--visemes", metavar="OUT.tsv", help="also write the mouth shapes as Rhubarb Lip "
                          "Sync TSV (time, letter A-H or X), for 2D animation")
-    command.add_argument("--params", metavar="OUT.bin", help="also write the per-frame vertex offsets as a "
-                         "compact stream (.bin) or JSON (.json): model-based coding, paper §1.1.3")
+    command.add_argument("--params", metavar="OUT.bin", help="also write the per-frame vertex offsets and "
+                         "head pose as a compact stream (.bin) or JSON (.json): model-based coding, paper §1.1.3")
     command.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
