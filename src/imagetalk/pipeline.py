@@ -30,8 +30,8 @@ import numpy as np
 
 from imagetalk.animate.algebra import concat, first_change_s, shift, shift_spans, since, with_mouth
 from imagetalk.animate.emotion import EMOTIONS
-from imagetalk.animate.export import encode_params, params_json, timeline_from_json, timeline_to_json, visemes_tsv
-from imagetalk.animate.life import LifeSettings, add_life
+from imagetalk.animate.export import params_file, timeline_from_json, timeline_to_json, visemes_tsv
+from imagetalk.animate.life import LifeSettings, add_life, head_pose
 from imagetalk.animate.timing import TimingRules, build_timeline, shaping_lead_s
 from imagetalk.animate.visemes import viseme
 from imagetalk.errors import FaceNotFoundError, ImageInputError, TimelineFileError, VoiceError
@@ -146,6 +146,10 @@ class Video:
     def offsets(self) -> Iterator[np.ndarray]:
         """Each frame's vertex positions minus the neutral ones, in source pixels."""
         return offsets(self, self.view)
+
+    def head_poses(self) -> Iterator[tuple[float, float, float, float, float]]:
+        """Each frame's ``(yaw_deg, pitch_deg, roll_deg, x_px, y_px)`` (:func:`head_pose`), at the offsets' times."""
+        return (head_pose(self.timeline.head, index / self.fps) for index in range(self.n_frames))
 
     def save(self, path: str | os.PathLike[str], progress: bool = False) -> Path:
         """Write it (atomically) as the name says: .mp4 .mov .mkv .webm .gif, or ``frames/`` (PNGs and a WAV)."""
@@ -473,11 +477,9 @@ def write_exports(video: Video, timeline_path: str | None = None, visemes_path: 
         with atomic_path(visemes_path) as temp:
             temp.write_text(visemes_tsv(video.timeline), encoding="utf-8")
     if params_path:
+        data = params_file(video.offsets(), video.fps, video.head_poses(), str(params_path).endswith(".json"))
         with atomic_path(params_path) as temp:
-            if str(params_path).endswith(".json"):
-                temp.write_text(json.dumps(params_json(video.offsets(), video.fps)), encoding="utf-8")
-            else:
-                temp.write_bytes(encode_params(video.offsets(), video.fps))
+            temp.write_bytes(data)
 
 
 def save_mask(face: Face, path: str | os.PathLike[str]) -> None:
