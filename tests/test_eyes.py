@@ -117,6 +117,22 @@ def test_a_drawn_iris_moves_too(shared_faces: Path) -> None:
     assert (right - left).min() >= 0.08
 
 
+def test_a_drawn_iris_wider_than_its_found_circle_leaves_no_crescent(shared_faces: Path) -> None:
+    """Einstein's drawn irises are wider than the circles found in them: the dark pixels joined to the circle
+    go with it, so a look aside leaves white where the drawn iris was, not a dark crescent."""
+    view = _view(cv2.cvtColor(cv2.imread(str(shared_faces / "einstein_01.png")), cv2.COLOR_BGR2RGB))
+    for look, side in ((20.0, -1.0), (-20.0, 1.0)):
+        frame = _looking(view, look, 0.0).astype(np.float64).mean(axis=2)
+        for iris in view.face.mask.irises:
+            assert iris is not None
+            (cx, cy), = view.renderer.to_output(np.array([iris.centre_px]))
+            radius = iris.radius_px * view.size_px[1] / view.face.image.shape[0]
+            # Where the iris's far edge was, a little beyond its found circle, on the side it moved away from.
+            x = int(round(cx + side * 1.15 * radius))
+            left_behind = frame[int(cy - 0.3 * radius):int(cy + 0.3 * radius) + 1, x - 1:x + 2]
+            assert left_behind.mean() > 150, (look, iris, left_behind.mean())
+
+
 # --------------------------------------------------------------------------- the lids
 
 

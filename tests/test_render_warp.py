@@ -273,3 +273,29 @@ def lip_polygon(cx: float, cy: float, half_w: float, half_h: float, n: int = 10)
     upper = np.column_stack([xs, cy - half_h * (1 - u**2)])
     lower = np.column_stack([xs[::-1][1:-1], (cy + half_h * (1 - u**2))[::-1][1:-1]])
     return np.concatenate([upper, lower])
+
+
+@pytest.mark.parametrize("shrink", [2, 3, 5])
+def test_a_picture_shrunk_much_looks_the_same_where_its_triangles_move(shrink: int) -> None:
+    """Fine lines (hair, a drawing's strokes) in a big picture: moved triangles sample a copy shrunk by area,
+    so a face that barely moves shows its lines as the still frame does, not broken into dots."""
+    size = 96
+    w = h = size * shrink
+    image = np.full((h, w, 3), 230, np.uint8)
+    for k in range(0, w, 3):  # one-pixel lines three pixels apart, and a slanted set across them
+        image[:, k] = 20
+        cv2.line(image, (k, 0), (k + h // 2, h - 1), (40, 40, 40), 1)
+    verts, tris = grid_mesh(w, h, 7, 7)
+    warper = MeshWarper(image, verts, tris, output_size=(size, size))
+    target = warper.neutral_target_px.copy()
+    moving = interior(verts, w, h)
+    target[moving] += 0.02  # a fiftieth of a pixel: every inner triangle is redrawn
+    frame = warper.warp(target)
+    box = warper.last_box
+    assert box is not None
+    x0, y0, x1, y1 = box
+    still = warper.base[y0:y1, x0:x1].astype(np.float64)
+    moved = frame[y0:y1, x0:x1].astype(np.float64)
+    # Sampled point by point from the full picture, the lines came out 80-95 grey levels off on average.
+    assert np.abs(moved - still).mean() < 3.0
+    assert np.abs(moved - still).max() < 40

@@ -41,6 +41,30 @@ _LOWER_COVER = 0.2
 _PAINTED_LID = 0.2
 
 
+#: How far from the iris's centre (in radii) the dark pixels joined to it are cut out with it.
+_RIM_REACH = 1.5
+
+
+def _dark_rim(crop: np.ndarray, hole: np.ndarray, opening: np.ndarray, near: np.ndarray) -> np.ndarray:
+    """The dark pixels joined to the iris's hole beyond it: the rest of a drawn iris wider than its found
+    circle (an ellipse, or a radius the model underestimated), which would stay behind as a crescent when the
+    iris moves.
+
+    Dark is nearer the iris's own grey than the white's. Only pixels inside the opening by a pixel count, so
+    the lid lines at its edge stay.
+    """
+    lum = crop.astype(np.float64).mean(axis=2)
+    white = opening & ~hole
+    if not white.any():
+        return np.zeros_like(hole)
+    dark = lum <= 0.5 * (np.median(lum[hole]) + np.median(lum[white]))
+    inner = cv2.erode(opening.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    candidates = ((dark & inner & near) | hole).astype(np.uint8)
+    count, labels = cv2.connectedComponents(candidates, connectivity=8)
+    joined = np.unique(labels[hole])
+    return np.isin(labels, joined[joined > 0]) & ~hole
+
+
 def iris_offset_px(radius_px: float, x_deg: float, y_deg: float) -> tuple[float, float]:
     """How far the iris moves for a gaze, in pixels of the picture, along the eye's axes (x right, y down).
 
@@ -172,6 +196,7 @@ class Eye:
         hole = (dist <= 1.08 * radius + 1.5) & opening
         if not hole.any():
             return none
+        hole |= _dark_rim(self._crop, hole, opening, dist <= _RIM_REACH * radius)
         bare = _fill_rows(self._crop, hole, opening)
         # The disc, its hidden part completed from what shows.
         size = int(np.ceil(radius)) + 2

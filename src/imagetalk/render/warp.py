@@ -33,6 +33,9 @@ from imagetalk.render.raster import _depth_keys, _fill_box, _raster_ids
 
 __all__ = ["MeshWarper", "warm_up"]
 
+#: Moved triangles of a picture shrunk more than this many times (per side) sample a copy shrunk by area.
+_PREFILTER_ABOVE = 1.25
+
 
 def warm_up() -> None:
     """Compile (or load from numba's on-disk cache) the kernels now.
@@ -146,8 +149,17 @@ class MeshWarper:
             interp = cv2.INTER_AREA if shrink else cv2.INTER_LINEAR
             self._base = cv2.resize(region, (self._out_w, self._out_h), interpolation=interp)
         else:
+            sx = sy = 1.0
             self.neutral_target_px = self._source.copy()
             self._base = self._src_img
+        # What moved triangles sample. A bilinear sample of a picture shrunk much more than 1.25 times skips
+        # pixels: thin lines break into dots and hair shimmers as the head turns, and the moved face looks
+        # sharper than the still one around it. So they sample a copy shrunk by area to the frame's own scale,
+        # the same filter as the still pixels' base.
+        self._sample_img, self._sample_source = self._src_img, self._source
+        if self._scaled and min(sx, sy) < 1.0 / _PREFILTER_ABOVE:
+            self._sample_img = cv2.resize(self._src_img, None, fx=sx, fy=sy, interpolation=cv2.INTER_AREA)
+            self._sample_source = (self._source + 0.5) * np.array([sx, sy]) - 0.5
         self.neutral_target_px.setflags(write=False)
 
         # Flat buffers sized for the whole frame; each frame takes a contiguous
@@ -281,9 +293,9 @@ class MeshWarper:
         map2 = self._map2_buf[: bh * bw].reshape(bh, bw)
         mask = self._mask_buf[: bh * bw].reshape(bh, bw)
         tmp = self._tmp_buf[: bh * bw * 3].reshape(bh, bw, 3)
-        _fill_box(tgt, self._source, self._tris, moved_t, x0, y0, x1, y1, not self._scaled, map1, map2, mask)
+        _fill_box(tgt, self._sample_source, self._tris, moved_t, x0, y0, x1, y1, not self._scaled, map1, map2, mask)
         cv2.remap(
-            self._src_img,
+            self._sample_img,
             map1.view(np.int16).reshape(bh, bw, 2),
             map2,
             cv2.INTER_LINEAR,
