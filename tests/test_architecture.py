@@ -4,7 +4,8 @@ Dependencies point one way: front ends -> composition -> stages -> shared types,
 
 * Stages (text, speech, animate, face, render, media) never import each other, so each can be
   understood, tested and replaced alone.
-* The composition layer (``pipeline``, ``view``, ``framing``, ``settings``) is the only place where stages meet.
+* The composition layer (``pipeline``, ``view``, ``framing``, ``recorded``, ``settings``) is the only place where
+  stages meet.
 * Front ends (``cli``, ``live``, ``web``) call only the composition layer and the shared modules.
 * No source file is over 500 lines and no function over 80, unless numba forces one kernel to stay
   whole (it says why in a comment).
@@ -22,7 +23,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "imagetalk"
 STAGES = {"text", "speech", "animate", "face", "render", "media"}
 SHARED = {"types", "errors", "files", "options"}
-COMPOSITION = {"pipeline", "view", "framing", "settings"}
+COMPOSITION = {"pipeline", "view", "framing", "settings", "recorded"}
 FRONT_ENDS = {"cli", "live", "web"}
 #: The CLI starts the other front ends (``imagetalk play``, ``imagetalk serve``).
 LAUNCHES = {"cli": {"live", "web"}}

@@ -7,7 +7,6 @@ naming the problem and the fix, with the error's exit code and no traceback.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import re
@@ -22,7 +21,7 @@ from typing import NoReturn
 from imagetalk import __version__
 from imagetalk.errors import ImageTalkError, SettingsError, TextInputError
 from imagetalk.files import check_output_path
-from imagetalk.options import Option, options
+from imagetalk.options import add_option_arguments
 from imagetalk.settings import LIVE_FPS, LIVE_SIZE_PX, LifeSettings, Settings, TimingRules, parse_emotions, parse_look
 from imagetalk.settings import parse_pose as parse_pose
 
@@ -36,6 +35,7 @@ examples:
   imagetalk say drawing.png "大家好" --box 120,80,200,240 -o out.mp4
   imagetalk say face.jpg "你好" --emotion happy:0.7 --visemes mouth.tsv --params face.bin
   imagetalk say face.jpg --from-timeline out.json -o again.mp4
+  imagetalk say face.jpg --audio talk.m4a --text "大家好" -o out.mp4   your own recording, its transcript
   imagetalk pinyin "銀行長江" --json
   imagetalk play face.jpg photo2.png "你好"          a live window: type Chinese, the face answers
   imagetalk serve                                  the web app at http://127.0.0.1:8000/
@@ -43,7 +43,7 @@ examples:
   imagetalk pool build my_pool --voice neural      record every syllable, then edit any with your own
 
 exit codes: 0 ok, 1 other error, 2 bad option, 3 bad image, 4 no face, 5 bad text,
-            6 bad mask file, 7 voice problem, 8 cannot write output, 9 bad timeline file
+            6 bad mask file, 7 voice problem, 8 cannot write output, 9 bad timeline file, 10 bad recording
 """
 
 DEMO_TEXT = "你好，我是圖像說話。給我一張臉，我就能說中文。"
@@ -73,33 +73,9 @@ class _Parser(argparse.ArgumentParser):
         sys.exit(2)
 
 
-#: How a setting's annotation (a string: the settings modules use ``from __future__ import annotations``) is read
-#: from the command line; anything else (a name, a comma list) is read as text.
-_ARGUMENT_TYPES = {"int": int, "float": float}
-
-
-def _setting_argument(command: argparse.ArgumentParser, item: dataclasses.Field, facts: Option,
-                      default: object) -> None:
-    """One option, with its help, range and default, from the setting's own declaration."""
-    text = facts.help
-    if facts.range_text():
-        text += f", {facts.range_text()}"
-    if facts.invert or isinstance(default, bool):
-        command.add_argument(facts.flag, action="store_true", help=text)
-        return
-    if default not in (None, ()):
-        text += f" (default {default:g})" if isinstance(default, int | float) else f" (default {default})"
-    kind = _ARGUMENT_TYPES.get(str(item.type).removesuffix(" | None"), str)
-    command.add_argument(facts.flag, type=kind, default=None if default == () else default, choices=facts.choices,
-                         metavar=facts.metavar, help=text)
-
-
 def _settings_arguments(command: argparse.ArgumentParser, **defaults: object) -> None:
     """Every setting that has a flag (Settings, TimingRules, LifeSettings); ``defaults`` overrides a few."""
-    for cls in (Settings, TimingRules, LifeSettings):
-        for item, facts in options(cls):
-            if facts.flag is not None:
-                _setting_argument(command, item, facts, defaults.get(item.name, item.default))
+    add_option_arguments(command, (Settings, TimingRules, LifeSettings), **defaults)
 
 
 def _face_arguments(command: argparse.ArgumentParser) -> None:
@@ -147,7 +123,12 @@ def _add_say(commands) -> None:
     say.add_argument("image", metavar="IMAGE", help="a face picture, or a video clip to take a frame from")
     _text_arguments(say)
     say.add_argument("--from-timeline", metavar="IN.json", help="re-render a timeline saved with --timeline, "
-                     "without the voice (the video is silent); no TEXT needed")
+                     "without the voice (the video is silent, or has the sound of --audio); no TEXT needed")
+    say.add_argument("--audio", metavar="FILE", help="speak your own recording instead of a voice (WAV, MP3, M4A, "
+                     "FLAC, OGG or a video's sound), its transcript as TEXT, --text or --text-file")
+    say.add_argument("--text", dest="transcript", metavar="T", help="the text, as an option (same as TEXT)")
+    say.add_argument("--reading-voice", default="espeak", metavar="NAME", help="with --audio: the voice that "
+                     "reads the text to find its syllables in the recording (default espeak)")
     _face_arguments(say)
     _output_arguments(say)
     demo = commands.add_parser("demo", help="a bundled face says a sentence, written to demo.mp4",
@@ -314,8 +295,14 @@ def _run_say(args: argparse.Namespace, image_path: str, text: str | None, face_a
                                  face_args.face)
     else:
         face = pipeline.fit_face(pipeline.read_face(image_path)[0], image_path)
+    audio = getattr(args, "audio", None)
+    if audio is not None:
+        from imagetalk import recorded
     if timeline is not None:
-        video = pipeline.replay(face, timeline, settings, pool)
+        video = (recorded.replay_recording(face, audio, timeline, settings, pool) if audio is not None
+                 else pipeline.replay(face, timeline, settings, pool))
+    elif audio is not None:
+        video = recorded.say_recording(face, audio, text, settings, args.seed, pool, args.reading_voice)
     else:
         video = pipeline.say(face, text, settings, seed=args.seed, pool=pool)
     video.save(output, progress=not args.quiet and sys.stderr.isatty())
@@ -351,7 +338,12 @@ def _run_pool(args: argparse.Namespace) -> int:
 
 
 def _run_say_command(args: argparse.Namespace) -> int:
-    text = None if args.from_timeline and args.text is None and args.text_file is None else _read_text(args)
+    if args.transcript is not None:
+        if args.text is not None:
+            raise SettingsError("give the text either as TEXT or with --text, not both")
+        args.text = args.transcript
+    quiet = (args.from_timeline or args.audio) and args.text is None and args.text_file is None
+    text = None if quiet else _read_text(args)
     return _run_say(args, args.image, text, args)
 
 

@@ -17,6 +17,7 @@ __all__ = [
     "OutputError",
     "SettingsError",
     "TimelineFileError",
+    "RecordingError",
 ]
 
 
@@ -72,3 +73,9 @@ class TimelineFileError(ImageTalkError):
     """A saved timeline file is broken or of another version."""
 
     exit_code = 9
+
+
+class RecordingError(ImageTalkError):
+    """A recording cannot be used: unreadable, silent, too long, or its transcript does not match it."""
+
+    exit_code = 10

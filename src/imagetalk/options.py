@@ -18,6 +18,7 @@ imagetalk.errors.SettingsError: --rate 3 is out of range; use 0.5 to 2 (default 
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
 from collections.abc import Iterator
@@ -26,7 +27,7 @@ from typing import Any
 
 from imagetalk.errors import SettingsError
 
-__all__ = ["Option", "option", "option_of", "default_of", "options", "check_options"]
+__all__ = ["Option", "option", "option_of", "default_of", "options", "check_options", "add_option_arguments"]
 
 
 @dataclass(frozen=True)
@@ -132,3 +133,31 @@ def check_options(value: Any) -> None:
             if not (math.isfinite(number) and facts.low <= number <= facts.high):
                 raise SettingsError(f"{name} {number:g} is out of range; use {facts.range_text()}"
                                     f"{_default_text(item)}")
+
+
+#: How a setting's annotation (a string: the settings modules use ``from __future__ import annotations``) is read
+#: from the command line; anything else (a name, a comma list) is read as text.
+_ARGUMENT_TYPES = {"int": int, "float": float}
+
+
+def _add_argument(command: argparse.ArgumentParser, item: dataclasses.Field, facts: Option, default: object) -> None:
+    """One option, with its help, range and default, from the setting's own declaration."""
+    text = facts.help
+    if facts.range_text():
+        text += f", {facts.range_text()}"
+    if facts.invert or isinstance(default, bool):
+        command.add_argument(facts.flag, action="store_true", help=text)
+        return
+    if default not in (None, ()):
+        text += f" (default {default:g})" if isinstance(default, int | float) else f" (default {default})"
+    kind = _ARGUMENT_TYPES.get(str(item.type).removesuffix(" | None"), str)
+    command.add_argument(facts.flag, type=kind, default=None if default == () else default, choices=facts.choices,
+                         metavar=facts.metavar, help=text)
+
+
+def add_option_arguments(command: argparse.ArgumentParser, classes: tuple[type, ...], **defaults: object) -> None:
+    """A command-line option for every field of ``classes`` that declares a flag; ``defaults`` overrides a few."""
+    for cls in classes:
+        for item, facts in options(cls):
+            if facts.flag is not None:
+                _add_argument(command, item, facts, defaults.get(item.name, item.default))

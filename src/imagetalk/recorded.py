@@ -1,0 +1,96 @@
+"""A face that speaks the user's own recording: the recording, its transcript, and where each syllable lies.
+
+    recording + transcript -> our voice reads the transcript -> alignment -> Speech -> timeline -> video
+
+Part of the composition layer beside :mod:`imagetalk.pipeline`: the media stage reads the recording, the text
+and speech stages read the transcript aloud (every syllable's span in that reading is exact), and the
+alignment (:mod:`imagetalk.speech.align`) carries those spans over to the recording. The video's sound is
+the recording's own samples, at its own rate, its whole length.
+"""
+
+from __future__ import annotations
+
+import os
+
+from imagetalk import pipeline
+from imagetalk.errors import RecordingError
+from imagetalk.media.recording import Recording, read_recording
+from imagetalk.settings import Settings
+from imagetalk.types import ExpressionPool, Face, Speech, Syllable, Timeline
+
+__all__ = ["recorded_speech", "say_recording", "replay_recording", "MIN_MATCH", "READING_VOICE"]
+
+#: Below this match (:attr:`imagetalk.speech.align.Alignment.match`) the transcript clearly is not what
+#: the recording says. The same words scored 0.70-0.96 on our voices; other sentences of about the same
+#: length scored 0.27-0.84, so only some of them are caught; a transcript of a very different length
+#: (two syllables for a 6 s recording) scores 0.
+MIN_MATCH = 0.5
+#: The voice that reads the transcript for the alignment, unless the settings name another. Measured on the one
+#: real recording we have (a woman, 3.5 s): read by espeak, the lips of the video followed her sound with a
+#: correlation of 0.53 (our own voice's video of the same text: 0.53); read by the neural voice, 0.35. And it
+#: reads ten times faster.
+READING_VOICE = "espeak"
+
+
+def recorded_speech(path: str | os.PathLike[str], text: str | None, reading_voice: str = READING_VOICE
+                    ) -> tuple[Speech, float]:
+    """The recording at ``path`` as :class:`Speech`, each syllable of ``text`` placed where it is said.
+
+    Parameters
+    ----------
+    path : path
+        A sound file or a video with sound (:func:`imagetalk.media.recording.read_recording`).
+    text : str or None
+        The transcript, Traditional or Simplified. None needs the recogniser, which is not installed.
+    reading_voice : str
+        The voice that reads the transcript for the alignment.
+
+    Returns
+    -------
+    (Speech, float)
+        The speech, whose audio is the recording's own samples, and the transcript's match (0 to 1).
+
+    Raises
+    ------
+    RecordingError
+        If the recording cannot be used, there is no transcript, or the transcript clearly does not match it.
+    """
+    from imagetalk.speech.align import align_spans
+
+    recording = read_recording(path)
+    if text is None or not text.strip():
+        raise RecordingError(f"no transcript for {recording.name!r}; give what it says with --text or "
+                             "--text-file (recognising it needs the recogniser: pip install 'imagetalk[listen]')")
+    reading = pipeline.speak(text, reading_voice)
+    syllables = [isinstance(item, Syllable) for item in reading.items]
+    alignment = align_spans(recording.samples, recording.sample_rate, reading.audio, reading.sample_rate,
+                            reading.spans_s, syllables)
+    if alignment.match < MIN_MATCH:
+        raise RecordingError(f"the transcript does not match {recording.name!r} (match {alignment.match:.2f} of "
+                             f"1, below {MIN_MATCH}); check that --text is what the recording says")
+    return _as_speech(recording, reading.items, alignment.spans_s), alignment.match
+
+
+def _as_speech(recording: Recording, items, spans_s) -> Speech:
+    return Speech(recording.samples, recording.sample_rate, tuple(items), tuple(spans_s),
+                  f"recording:{recording.name}")
+
+
+def say_recording(face: Face, path: str | os.PathLike[str], text: str | None, settings: Settings = Settings(),
+                  seed: int = 0, pool: ExpressionPool | None = None, reading_voice: str = READING_VOICE
+                  ) -> pipeline.Video:
+    """Make ``face`` speak the recording at ``path``, whose transcript is ``text``: the Python API in one call.
+
+    The timing rules, life, emotions and exports work as for a text. ``reading_voice`` reads the transcript
+    for the alignment: name the voice that spoke the recording, if it is one of ours.
+    """
+    speech, _match = recorded_speech(path, text, reading_voice)
+    timeline = pipeline.animate(speech, settings, seed)
+    return pipeline.video_of(face, speech, timeline, settings, pool)
+
+
+def replay_recording(face: Face, path: str | os.PathLike[str], timeline: Timeline, settings: Settings = Settings(),
+                     pool: ExpressionPool | None = None) -> pipeline.Video:
+    """A saved timeline drawn over the recording's sound (``--from-timeline`` with ``--audio``): no alignment."""
+    recording = read_recording(path)
+    return pipeline.video_of(face, _as_speech(recording, (), ()), timeline, settings, pool)
