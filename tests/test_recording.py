@@ -173,8 +173,7 @@ def test_a_pause_in_the_recording_is_a_pause_in_the_mouth(tmp_path: Path, spoken
 def test_bad_recordings_and_transcripts_fail_in_one_line_and_leave_no_file(tmp_path: Path, spoken) -> None:
     silent = _write_wav(tmp_path / "silent.wav", np.zeros(16000), 16000)
     good = _write_wav(tmp_path / "good.wav", spoken.audio, spoken.sample_rate)
-    for audio, text, words in ((silent, TEXT, "silent"), (good, None, "imagetalk[listen]"),
-                               (good, "你好。", "does not match")):
+    for audio, text, words in ((silent, TEXT, "silent"), (good, "你好。", "does not match")):
         done = _say(tmp_path, audio, text=text)
         assert done.returncode == 10, done.stderr
         lines = [line for line in done.stderr.splitlines() if line.startswith("imagetalk:")]
@@ -201,3 +200,60 @@ def test_a_real_recording_gets_every_syllable_and_the_lips_follow_it(tmp_path: P
     r, lag = best_lag_correlation(measure.gap, measure.envelope, measure.fps)
     print(f"gap-envelope correlation {r:.3f} at lag {lag * 1000:.0f} ms")
     assert r >= 0.4
+
+
+# --------------------------------------------------------------------------- no transcript: recognition
+
+
+def _toneless(text: str) -> list[str]:
+    from imagetalk.text.syllables import to_items
+    from imagetalk.types import Syllable
+
+    return [item.spoken.rstrip("12345") for item in to_items(text) if isinstance(item, Syllable)]
+
+
+def _syllable_error(heard: str, truth: str) -> float:
+    """Edit distance between the two texts' toneless syllables, over the truth's count."""
+    a, b = _toneless(heard), _toneless(truth)
+    row = list(range(len(b) + 1))
+    for i, x in enumerate(a, 1):
+        previous, row[0] = row[0], i
+        for j, y in enumerate(b, 1):
+            previous, row[j] = row[j], min(row[j] + 1, row[j - 1] + 1, previous + (x != y))
+    return row[-1] / len(b)
+
+
+def test_without_a_transcript_the_recording_is_recognised_and_shown(tmp_path: Path, spoken) -> None:
+    done = _say(tmp_path, _write_wav(tmp_path / "ours.wav", spoken.audio, spoken.sample_rate), text=None)
+    assert done.returncode == 0, done.stderr
+    heard = next(line for line in done.stderr.splitlines() if line.startswith("heard: "))[len("heard: "):]
+    syllables = json.loads((tmp_path / "out.json").read_text(encoding="utf-8"))["syllables"]
+    assert "".join(s["text"] for s in syllables) == "".join(ch for ch in heard if ch not in "，。！？、 ,.!?")
+    error = _syllable_error(heard, TEXT)
+    print(f"heard {heard!r}: {error:.0%} syllable error")
+    assert error <= 0.25
+
+
+@pytest.mark.slow
+def test_a_real_recording_without_its_transcript_is_heard_within_a_quarter_of_its_syllables(tmp_path) -> None:
+    recording = SHARED_AUDIO / "zh_cosyvoice_zero_shot_prompt.wav"
+    if not recording.exists():
+        pytest.skip(f"{recording} is missing")
+    from imagetalk.speech.recognise import recognise
+
+    heard = recognise(recording)
+    error = _syllable_error(heard, "希望你以后能够做的比我还好呦。")
+    print(f"heard {heard!r}: {error:.0%} syllable error")
+    assert error <= 0.25
+
+
+def test_without_the_recogniser_no_transcript_is_one_line_naming_the_extra(tmp_path: Path, spoken,
+                                                                          monkeypatch) -> None:
+    from imagetalk import recorded
+    from imagetalk.speech import recognise
+
+    monkeypatch.setattr(recognise, "recogniser_installed", lambda: False)  # as on a machine without the extra
+    monkeypatch.setattr(recognise, "_MODEL", [])
+    with pytest.raises(RecordingError, match=r"pip install 'imagetalk\[listen\]'") as error:
+        recorded.recorded_speech(_write_wav(tmp_path / "ours.wav", spoken.audio, spoken.sample_rate), None)
+    assert "\n" not in str(error.value)

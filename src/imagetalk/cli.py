@@ -303,6 +303,8 @@ def _run_say(args: argparse.Namespace, image_path: str, text: str | None, face_a
                  else pipeline.replay(face, timeline, settings, pool))
     elif audio is not None:
         video = recorded.say_recording(face, audio, text, settings, args.seed, pool, args.reading_voice)
+        if text is None:  # shown, so that a wrong word can be corrected and run again with --text
+            print(f"heard: {''.join(s.text for s in video.timeline.syllables)}", file=sys.stderr)
     else:
         video = pipeline.say(face, text, settings, seed=args.seed, pool=pool)
     video.save(output, progress=not args.quiet and sys.stderr.isatty())
