@@ -32,8 +32,8 @@ MIN_MATCH = 0.5
 READING_VOICE = "espeak"
 
 
-def recorded_speech(path: str | os.PathLike[str], text: str | None, reading_voice: str = READING_VOICE
-                    ) -> tuple[Speech, float]:
+def recorded_speech(path: str | os.PathLike[str], text: str | None, reading_voice: str = READING_VOICE,
+                    max_s: float | None = None) -> tuple[Speech, float]:
     """The recording at ``path`` as :class:`Speech`, each syllable of ``text`` placed where it is said.
 
     Parameters
@@ -45,6 +45,8 @@ def recorded_speech(path: str | os.PathLike[str], text: str | None, reading_voic
         the ``[listen]`` extra), and the recognised words are the syllables' text in the timeline.
     reading_voice : str
         The voice that reads the transcript for the alignment.
+    max_s : float, optional
+        A shorter longest recording than the reader's own (30 minutes), in seconds: the web page takes less.
 
     Returns
     -------
@@ -60,6 +62,9 @@ def recorded_speech(path: str | os.PathLike[str], text: str | None, reading_voic
     from imagetalk.speech.recognise import recognise
 
     recording = read_recording(path)
+    if max_s is not None and recording.duration_s > max_s:  # before the slow work, recognition and alignment
+        raise RecordingError(f"recording {recording.name!r} lasts {recording.duration_s / 60:.1f} minutes, more than "
+                             f"the {max_s / 60:g} allowed here; cut it into parts")
     if text is None or not text.strip():
         text = recognise(path)  # a one-line error naming the extra if the recogniser is not installed
     reading = pipeline.speak(text, reading_voice)

@@ -16,8 +16,8 @@ from imagetalk.errors import SettingsError
 from imagetalk.options import default_of, option_of
 
 __all__ = ["Range", "LifeChoices", "life_choices", "CHOICES", "MAX_TEXT_CHARS", "Life", "SpeakRequest",
-           "VideoRequest", "DragRequest", "BoxRequest", "ExpressionRequest", "ArticulationRequest",
-           "GazeRequest", "to_settings"]
+           "RecordingRequest", "VideoRequest", "DragRequest", "BoxRequest", "ExpressionRequest",
+           "ArticulationRequest", "GazeRequest", "to_settings"]
 
 #: The longest text one Speak may send (characters).
 MAX_TEXT_CHARS = 2000
@@ -111,6 +111,16 @@ class SpeakRequest(Life):
     whole: bool = False
     #: Make it all afresh, even if its first part was prepared while the text was typed (for comparisons).
     fresh: bool = False
+
+
+class RecordingRequest(Life):
+    """``POST /speak/recording``: how to animate the uploaded recording, and its transcript ("": recognised).
+
+    Sent as the ``request`` field of the form beside the file, as JSON; ``voice`` is only the page's sound
+    output, since the recording has its own voice.
+    """
+
+    text: str = Field("", max_length=MAX_TEXT_CHARS)
 
 
 class VideoRequest(BaseModel):

@@ -52,7 +52,10 @@ class WebSettings:
     prepare_wait_s : float
         Speak waits at most this long for a first part that is still being made, then makes its own.
     max_upload_bytes, max_mask_bytes : int
-        The largest image and mask file accepted.
+        The largest image or recording, and the largest mask file, accepted.
+    max_recording_s : float
+        The longest recording the page may have spoken (``imagetalk say --audio`` takes 30 minutes): the whole
+        recording is aligned and animated before its first sound is sent.
     max_image_side : int
         The largest image side in pixels, read from the header before decoding.
     """
@@ -66,6 +69,7 @@ class WebSettings:
     max_upload_bytes: int = 20 * _MB
     max_mask_bytes: int = 2 * _MB
     max_image_side: int = 8000
+    max_recording_s: float = 10 * 60.0
 
 
 def _random_seed() -> int:

@@ -14,7 +14,7 @@ from imagetalk.errors import ImageTalkError
 from imagetalk.web.codec import sniff_image
 from imagetalk.web.state import WebError
 
-__all__ = ["read_limited", "decode_face", "face_boxes", "png", "without_path"]
+__all__ = ["read_limited", "upload_name", "decode_face", "face_boxes", "png", "without_path"]
 
 
 def read_limited(upload: UploadFile, limit: int, what: str) -> bytes:
@@ -25,6 +25,19 @@ def read_limited(upload: UploadFile, limit: int, what: str) -> bytes:
     if not data:
         raise WebError(400, f"the {what} is empty; choose another file")
     return data
+
+
+def upload_name(filename: str | None, fallback: str, longest: int = 80) -> str:
+    """A safe file name for an upload inside its own temporary folder: the browser's name without any folder,
+    control character or leading dot, at most ``longest`` characters (its suffix kept, which tells the
+    decoder little but the user what was meant); ``fallback`` if nothing is left."""
+    name = (filename or "").replace("\\", "/").rsplit("/", 1)[-1]
+    name = "".join(char for char in name if char.isprintable()).strip().lstrip(".")
+    if len(name) > longest:
+        stem, dot, suffix = name.rpartition(".")
+        suffix = suffix[:10] if dot else ""
+        name = (stem if dot else name)[:longest - len(suffix) - 1] + ("." + suffix if suffix else "")
+    return name or fallback
 
 
 def without_path(message: str, path: Path, name: str) -> str:

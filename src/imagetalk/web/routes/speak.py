@@ -31,7 +31,7 @@ from imagetalk.web.sessions import Prepared, Session, Utterance
 from imagetalk.web.state import AppState, SessionDep, StateDep, WebError
 from imagetalk.web.streaming import StreamedUtterance
 
-__all__ = ["router"]
+__all__ = ["router", "streamed_answer"]
 
 router = APIRouter(prefix="/api/s/{session_id}")
 
@@ -139,6 +139,15 @@ def speak(session: SessionDep, state: StateDep, request: SpeakRequest):
     else:
         # Errors before the first part are ordinary JSON errors with a 4xx status.
         utterance, first = _begin(state, session, request, settings, started)
+    return streamed_answer(session, utterance, first, settings)
+
+
+def streamed_answer(session: Session, utterance: StreamedUtterance, first: dict[str, Any],
+                    settings: pipeline.Settings) -> StreamingResponse:
+    """The NDJSON answer of an utterance whose first message is ``first``; kept for the MP4 once complete.
+
+    Errors after the first part are told in the stream (the status has gone out), as one line.
+    """
     key = secrets.token_urlsafe(8)
 
     def lines() -> Iterator[bytes]:
