@@ -18,6 +18,8 @@ pytest.importorskip("fastapi")
 pytest.importorskip("uvicorn")
 sync_api = pytest.importorskip("playwright.sync_api")
 
+from web_pages import mouth_pixels as _mouth_pixels  # noqa: E402
+
 from imagetalk import pipeline  # noqa: E402
 from imagetalk.face.edit import drag_fitted, move_box  # noqa: E402
 from imagetalk.face.mask import load_talk_mask  # noqa: E402
@@ -43,20 +45,6 @@ def page(open_page, server, astronaut_png):
         page.set_input_files("#file", str(astronaut_png))
         page.wait_for_function("() => window.imagetalk.idle !== null && window.imagetalk.frames > 3", timeout=60000)
         yield page
-
-
-def _mouth_pixels(page) -> np.ndarray:
-    """The drawn mouth region (from the WebGL canvas, copied into a 2D canvas), as an array."""
-    values = page.evaluate("""() => {
-        const s = window.imagetalk, g = s.info.groups, v = s.neutral, ids = g.outer_lip_upper.concat(g.outer_lip_lower);
-        const xs = ids.map((i) => v[2 * i] * s.scale), ys = ids.map((i) => v[2 * i + 1] * s.scale);
-        const x = Math.floor(Math.min(...xs)) - 2, y = Math.floor(Math.min(...ys)) - 2;
-        const w = Math.ceil(Math.max(...xs)) + 2 - x, h = Math.ceil(Math.max(...ys)) + 6 - y;
-        const copy = document.createElement("canvas"); copy.width = w; copy.height = h;
-        const ctx = copy.getContext("2d"); ctx.drawImage(document.getElementById("gl"), -x, -y);
-        return Array.from(ctx.getImageData(0, 0, w, h).data);
-    }""")
-    return np.asarray(values, dtype=np.float64)
 
 
 def test_the_face_talks_with_sound_and_its_mouth_moves(page):

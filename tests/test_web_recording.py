@@ -8,6 +8,7 @@ import base64
 import io
 import json
 import tempfile
+import time
 import wave
 from pathlib import Path
 
@@ -144,3 +145,56 @@ def test_a_recording_longer_than_the_web_limit_is_refused(png_bytes, temporary):
     assert response.status_code == 400
     assert response.json()["error"].startswith("recording 'long.wav' lasts 1.5 minutes, more than the 1 allowed")
     assert not any(temporary.iterdir())
+
+
+def _drop(page, data: bytes, name: str, kind: str) -> None:
+    """Drop a file on the page as a user drags one from the desktop (a real DataTransfer in a drop event)."""
+    page.evaluate("""([b64, name, kind]) => {
+        const bytes = Uint8Array.from(atob(b64), (c) => c.charCodeAt(0));
+        const transfer = new DataTransfer();
+        transfer.items.add(new File([bytes], name, { type: kind }));
+        document.getElementById("drop").dispatchEvent(new DragEvent("drop", { dataTransfer: transfer, bubbles: true }));
+    }""", [base64.b64encode(data).decode(), name, kind])
+
+
+@pytest.mark.slow
+def test_a_dropped_recording_is_heard_played_and_spoken_by_the_face(open_page, server, astronaut_png, recording,
+                                                                   spoken, tmp_path):
+    from web_pages import mouth_pixels
+
+    url, app = server
+    with open_page(url) as page:
+        page.set_input_files("#file", str(astronaut_png))
+        page.wait_for_function("() => window.imagetalk.idle !== null && window.imagetalk.frames > 3", timeout=60000)
+        page.uncheck("#blink")
+        for name in ("jitter", "head"):
+            page.eval_on_selector(f"#{name}", "(e) => { e.value = '0'; e.dispatchEvent(new Event('change')); }")
+        # A bad file first: one line on the page, and the face goes on.
+        _drop(page, b"not a sound" * 20, "broken.wav", "audio/wav")
+        page.wait_for_selector("#error:not([hidden])")
+        assert page.text_content("#error").startswith("cannot read 'broken.wav' as a recording")
+        # No transcript ("the text is what it says" unticked): the server hears it, then aligns it.
+        assert not page.is_checked("#use-transcript")
+        _drop(page, recording, "mine.wav", "audio/wav")
+        page.wait_for_function("() => window.imagetalk.speaking", timeout=60000)
+        assert page.is_hidden("#error")
+        samples = []
+        for _ in range(8):
+            samples.append(mouth_pixels(page))
+            time.sleep(0.12)
+        changes = [np.abs(a - b).mean() for a, b in zip(samples, samples[1:], strict=False)]
+        assert max(changes) > 3.0, f"the mouth region should change while the recording plays: {changes}"
+        page.wait_for_function("() => { const u = window.imagetalk.utt; return u.done && !u.active; }",
+                               timeout=30000)
+        utt = page.evaluate("""() => { const u = window.imagetalk.utt;
+            return {duration: u.duration, time: u.time, voice: u.voice, key: u.key,
+                    samples: u.segments.reduce((n, s) => n + s.samples, 0)}; }""")
+        assert utt["voice"] == "recording:mine.wav"
+        assert utt["time"] == pytest.approx(utt["duration"], abs=1e-6), "the pose followed the sound to its end"
+        speech = app.state.imagetalk.sessions.get(page.evaluate("() => window.imagetalk.sid")).utterances[utt["key"]]
+        assert utt["samples"] == len(speech.speech.audio) > len(spoken.audio), "the lead, the recording, the tail"
+        # The words heard are in the text box, ticked as the transcript, to correct and send again.
+        heard = page.input_value("#text")
+        assert len(heard) >= 12 and page.is_checked("#use-transcript"), heard
+        assert heard in page.text_content("#recording-note")
+        assert page.is_enabled("#respeak")

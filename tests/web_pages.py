@@ -1,8 +1,10 @@
-"""What the browser tests share: the page's face and the video's view of it."""
+"""What the browser tests share: the page's face, the video's view of it, and the drawn mouth."""
 
 from __future__ import annotations
 
 from pathlib import Path
+
+import numpy as np
 
 from imagetalk import pipeline
 
@@ -18,3 +20,17 @@ def page_view(page, app, path: str | Path, ready: str = "window.imagetalk.neutra
     view = pipeline.FaceView.of(face, size=max(width, height), crop_px=crop)
     assert view.size_px == (width, height)
     return view
+
+
+def mouth_pixels(page) -> np.ndarray:
+    """The drawn mouth region (from the WebGL canvas, copied into a 2D canvas), as an array."""
+    values = page.evaluate("""() => {
+        const s = window.imagetalk, g = s.info.groups, v = s.neutral, ids = g.outer_lip_upper.concat(g.outer_lip_lower);
+        const xs = ids.map((i) => v[2 * i] * s.scale), ys = ids.map((i) => v[2 * i + 1] * s.scale);
+        const x = Math.floor(Math.min(...xs)) - 2, y = Math.floor(Math.min(...ys)) - 2;
+        const w = Math.ceil(Math.max(...xs)) + 2 - x, h = Math.ceil(Math.max(...ys)) + 6 - y;
+        const copy = document.createElement("canvas"); copy.width = w; copy.height = h;
+        const ctx = copy.getContext("2d"); ctx.drawImage(document.getElementById("gl"), -x, -y);
+        return Array.from(ctx.getImageData(0, 0, w, h).data);
+    }""")
+    return np.asarray(values, dtype=np.float64)

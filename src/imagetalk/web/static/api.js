@@ -44,6 +44,13 @@ export const idleStream = (sid, life) => json(`${face(sid)}/idle`, jsonBody(life
 /** The NDJSON answer (one line per part as it is made), as a Response whose body is read as it arrives. */
 export const speak = (sid, body, signal) => request(`${face(sid)}/speak`, jsonBody(body, signal));
 
+/** The user's own recording spoken: the same NDJSON answer; `body` holds the settings and the transcript `text`. */
+export function speakRecording(sid, file, body, signal) {
+  const form = new FormData();
+  form.append("file", file); form.append("request", JSON.stringify(body));
+  return request(`${face(sid)}/speak/recording`, { method: "POST", body: form, signal });
+}
+
 /** Has the first part made in advance; `key` is the JSON text of exactly the body Speak will send.
  * Not shown when it fails (it is only a head start): resolves to whether the server took it. */
 export async function prepareSpeech(sid, key) {

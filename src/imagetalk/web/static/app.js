@@ -87,6 +87,7 @@ function build(info) {
     sound, motion, mouth, lastDrawn: () => parts.stage.lastDrawn(),
     onSpeak: () => parts.preparer.cancel(),
     onDone: () => { $("download").disabled = false; parts.preparer.schedule(); },
+    onRecording: showRecording,
   });
   parts.stage = new Stage({ motion, speaker: parts.speaker, editor: parts.editor, mouth });
   return parts;
@@ -138,7 +139,7 @@ async function loadFace(file) {
   page.preparer.setFace(face.sid);
   const renderer = page.stage.show(face, image, page.info.triangles);
   $("drop-hint").hidden = true; $("stage").hidden = false;
-  for (const id of ["speak", "undo", "reset", "save-mask", "expr-name", "frame"]) $(id).disabled = false;
+  for (const id of ["speak", "undo", "reset", "save-mask", "expr-name", "frame", "audio-file"]) $(id).disabled = false;
   $("download").disabled = true;
   page.editor.updateButtons();
   say(`mask fitted (${body.mask.source}); drawing with ${renderer.kind}` +
@@ -150,13 +151,49 @@ async function loadFace(file) {
 
 // ------------------------------------------------------------------ wiring
 
+// ------------------------------------------------------------------ the user's own recording (docs/web.md)
+
+const RECORDING_NAMES = /\.(wav|mp3|m4a|aac|flac|ogg|oga|opus|mp4|m4v|mov|webm|mkv)$/i;
+const isRecording = (file) => /^(audio|video)\//.test(file.type) || RECORDING_NAMES.test(file.name);
+
+// Spoken with the text box as its transcript if "the text is what it says" is ticked, else recognised.
+function speakRecording(file) {
+  if (!file) return;
+  if (!face) { fail("choose a face image first, then the recording"); return; }
+  const limit = page.info.max_upload;
+  if (file.size > limit) { fail(`the recording is larger than ${limit / (1024 * 1024)} MB; choose a smaller file`); return; }
+  $("recording-note").textContent = "";
+  $("respeak").disabled = false;
+  page.speaker.speakRecording(file, $("use-transcript").checked ? $("text").value : "");
+}
+
+// The words heard go into the text box, to be corrected and sent again as the transcript.
+function showRecording({ match, heard }) {
+  if (heard !== null) {
+    $("text").value = heard; $("use-transcript").checked = true;
+    $("recording-note").textContent = `heard: ${heard}. Correct the text if need be, then speak the recording again.`;
+  } else {
+    $("recording-note").textContent = `the transcript matches the recording (${match.toFixed(2)} of 1).`;
+  }
+}
+
+// A file dropped anywhere on the page: a recording is spoken, anything else is taken for a face image.
+function dropped(file) {
+  if (!file) return;
+  if (isRecording(file)) speakRecording(file); else loadFace(file);
+}
+
 function wireFace() {
   const drop = $("drop");
   $("frame").addEventListener("change", reframe);
   $("file").addEventListener("change", (e) => loadFace(e.target.files[0]));
-  drop.addEventListener("dragover", (e) => { e.preventDefault(); drop.classList.add("over"); });
+  $("audio-file").addEventListener("change", (e) => { const file = e.target.files[0]; e.target.value = ""; speakRecording(file); });
+  $("respeak").addEventListener("click", () => speakRecording(page.speaker.recording));
+  drop.addEventListener("dragover", () => drop.classList.add("over"));
   drop.addEventListener("dragleave", () => drop.classList.remove("over"));
-  drop.addEventListener("drop", (e) => { e.preventDefault(); drop.classList.remove("over"); loadFace(e.dataTransfer.files[0]); });
+  // On the whole page, so that a file dropped beside the face is not opened by the browser instead.
+  document.addEventListener("dragover", (e) => e.preventDefault());
+  document.addEventListener("drop", (e) => { e.preventDefault(); drop.classList.remove("over"); dropped(e.dataTransfer.files[0]); });
 }
 
 function wireSpeech() {

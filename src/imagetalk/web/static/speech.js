@@ -1,11 +1,11 @@
 // Speak: one utterance at a time, streamed from /speak part by part, its sound played back to back
 // (audio.js) and its pose taken from the sound's clock; plus the latency marks the page shows.
 
-import { speak } from "./api.js";
+import { speak, speakRecording } from "./api.js";
 import { Track, wavSamples } from "./audio.js";
 import { speakBody } from "./prepare.js";
 import { decodeStream, emptyStream, fromBase64, placeFrames, readLines, sample } from "./stream.js";
-import { $, clearError, errorShown, fail, say, voiceName } from "./ui.js";
+import { $, clearError, errorShown, fail, lifeSettings, say, voiceName } from "./ui.js";
 
 // One utterance: its growing vertex stream, its sound (`track`), where it is, and its latency marks
 // (milliseconds from the click).
@@ -29,9 +29,11 @@ class Utterance {
 
 export class Speaker {
   // `sound`: the page's Sound; `motion`: the face's Motion (for the fades); `mouth`: the Mouth (for the lips'
-  // mark); `lastDrawn()`: the positions last drawn; `onSpeak()`: Speak pressed; `onDone(utt)`: all parts in.
-  constructor({ sound, motion, mouth, lastDrawn, onSpeak, onDone }) {
-    Object.assign(this, { sound, motion, mouth, lastDrawn, onSpeak, onDone });
+  // mark); `lastDrawn()`: the positions last drawn; `onSpeak()`: Speak pressed; `onDone(utt)`: all parts in;
+  // `onRecording({ match, heard })`: a recording's syllables were found (`heard`: the words recognised, or null).
+  constructor({ sound, motion, mouth, lastDrawn, onSpeak, onDone, onRecording }) {
+    Object.assign(this, { sound, motion, mouth, lastDrawn, onSpeak, onDone, onRecording });
+    this.recording = null; // the last recording spoken (a File)
     this.sid = null;
     this.utt = null; // the utterance last started
     this.speaking = false; // its sound is being heard and the face follows it
@@ -73,6 +75,20 @@ export class Speaker {
     if (!this.sid) { fail("choose a face image first"); return; }
     const text = $("text").value;
     if (!text.trim()) { fail("type some Chinese text first"); return; }
+    await this.run((signal) => speak(this.sid, speakBody(text), signal), "speaking…");
+  }
+
+  // The user's own recording (a File), its transcript `text` ("": the server recognises it first). It is
+  // streamed as a text is, so everything after the request is the same utterance.
+  async speakRecording(file, text) {
+    if (!this.sid) { fail("choose a face image first"); return; }
+    this.recording = file; // kept, to be sent again with a corrected transcript
+    await this.run((signal) => speakRecording(this.sid, file, { ...lifeSettings(), text }, signal),
+      `finding the syllables in ${file.name}${text.trim() ? "" : " (hearing it first)"}…`);
+  }
+
+  // One utterance: `request(signal)` resolves to the streamed Response; `waiting` is shown if it is slow.
+  async run(request, waiting) {
     clearError();
     const started = performance.now();
     this.stop(this.utt, started); // Speak while speaking starts afresh
@@ -82,10 +98,10 @@ export class Speaker {
     this.utt = u; this.timing = u.marks;
     // Nothing on the page changes at the click: without a GPU every repaint holds up the next frames, and the
     // first sound follows in about a tenth of a second. Only a slow answer is announced.
-    setTimeout(() => { if (this.utt === u && !u.playing && u.active) say("speaking…"); }, 250);
+    setTimeout(() => { if (this.utt === u && !u.playing && u.active) say(waiting); }, 250);
     try {
       this.onSpeak();
-      const response = await speak(this.sid, speakBody(text), u.controller.signal);
+      const response = await request(u.controller.signal);
       u.marks.response = Math.round(performance.now() - started);
       await readLines(response, (message) => this.onMessage(u, message));
       if (u.active && !u.done) throw new Error("the speech stopped before its end; press Speak again");
@@ -117,7 +133,8 @@ export class Speaker {
     if (message.index === 0) {
       u.key = message.utt; u.voice = message.voice; u.marks.firstPart = arrived; u.marks.server = message.server_ms;
       u.soundS = message.sound_s; u.marks.prepared = Boolean(message.prepared);
-      this.sound.learnRate(voiceName(), message.sample_rate);
+      if (message.recording) this.onRecording(message.recording);
+      else this.sound.learnRate(voiceName(), message.sample_rate); // a recording's rate is not the voice's
     }
     if (message.last) {
       u.done = true; u.duration = (message.start_sample + message.samples) / message.sample_rate;
