@@ -21,7 +21,7 @@ from pydantic import ValidationError
 
 from imagetalk import pipeline, recorded
 from imagetalk.errors import ImageTalkError
-from imagetalk.types import Speech, Syllable
+from imagetalk.types import Pause, Speech, Syllable
 from imagetalk.web.models import RecordingRequest, to_settings
 from imagetalk.web.routes.speak import streamed_answer
 from imagetalk.web.sessions import Session
@@ -44,8 +44,9 @@ def parse_request(body: str) -> RecordingRequest:
 
 
 def heard_text(speech: Speech) -> str:
-    """The syllables' text, as ``imagetalk say`` prints what it heard."""
-    return "".join(item.text for item in speech.items if isinstance(item, Syllable))
+    """The syllables' text with the punctuation heard between them: sent back as the transcript, the
+    punctuation keeps the reading's pauses where the recogniser heard them."""
+    return "".join(item.text for item in speech.items if isinstance(item, Syllable | Pause))
 
 
 def _for_the_page(message: str, folder: Path) -> str:
