@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from imagetalk import __version__
-from imagetalk.errors import ImageTalkError, SettingsError, TextInputError
+from imagetalk.errors import ImageTalkError, RecordingError, SettingsError, TextInputError
 from imagetalk.files import check_output_path
 from imagetalk.options import add_option_arguments
 from imagetalk.settings import LIVE_FPS, LIVE_SIZE_PX, LifeSettings, Settings, TimingRules, parse_emotions, parse_look
@@ -157,6 +157,8 @@ def _add_play(commands) -> None:
     play.add_argument("--seed", type=int, default=0, help="makes blinking and motion reproducible")
     _settings_arguments(play, fps=LIVE_FPS, size=LIVE_SIZE_PX)  # the window's own frame rate and size
     play.add_argument("--no-stdin", action="store_true", help="do not read text from the terminal")
+    play.add_argument("--audio", metavar="FILE", help="speak your own recording first, TEXT its transcript (heard "
+                      "if no TEXT); '/audio FILE [TEXT]' in the prompt speaks another")
 
 
 def _add_serve_and_voices(commands) -> None:
@@ -371,8 +373,10 @@ def _run_play(args: argparse.Namespace) -> int:
     from imagetalk.live.player import play, split_inputs
 
     images, text = split_inputs(args.inputs)
+    if args.audio is not None and not os.path.isfile(args.audio):  # before the window opens; the rest is shown in it
+        raise RecordingError(f"recording {args.audio!r} does not exist; give the path of a sound or video file")
     return play(images, text, _settings(args), args.voice, seed=args.seed, fps=args.fps, size=args.size,
-                stdin=not args.no_stdin)
+                stdin=not args.no_stdin, audio=args.audio)
 
 
 def _run_serve(args: argparse.Namespace) -> int:

@@ -16,9 +16,9 @@ from imagetalk import pipeline
 from imagetalk.errors import RecordingError
 from imagetalk.media.recording import Recording, read_recording
 from imagetalk.settings import Settings
-from imagetalk.types import ExpressionPool, Face, Speech, Syllable, Timeline
+from imagetalk.types import ExpressionPool, Face, Pause, Speech, Syllable, Timeline
 
-__all__ = ["recorded_speech", "say_recording", "replay_recording", "MIN_MATCH", "READING_VOICE"]
+__all__ = ["recorded_speech", "transcript_of", "say_recording", "replay_recording", "MIN_MATCH", "READING_VOICE"]
 
 #: Below this match (:attr:`imagetalk.speech.align.Alignment.match`) the transcript clearly is not what
 #: the recording says. The same words scored 0.70-0.96 on our voices; other sentences of about the same
@@ -75,6 +75,13 @@ def recorded_speech(path: str | os.PathLike[str], text: str | None, reading_voic
         raise RecordingError(f"the transcript does not match {recording.name!r} (match {alignment.match:.2f} of "
                              f"1, below {MIN_MATCH}); check that --text is what the recording says")
     return _as_speech(recording, reading.items, alignment.spans_s), alignment.match
+
+
+def transcript_of(speech: Speech) -> str:
+    """The syllables' text with the punctuation between them: the words recognised in a recording, shown to be
+    corrected and given back as its transcript (the punctuation keeps the reading's pauses where they were heard).
+    """
+    return "".join(item.text for item in speech.items if isinstance(item, Syllable | Pause))
 
 
 def _as_speech(recording: Recording, items, spans_s) -> Speech:

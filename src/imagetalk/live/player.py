@@ -17,12 +17,14 @@ next one is made for the current time, so lips and sound stay locked.
 Keys: Enter speaks the prompt, Tab switches image, F1 (or M when the prompt is empty) toggles the mask
 overlay, F2 cycles emotions, F3 switches between the framing (``--frame``, the video's crop) and the whole image
 (or, for a picture shown whole, a bust), Ctrl+V pastes, Esc quits. Lines typed in the terminal are spoken too.
+``/audio PATH [TEXT]`` typed speaks a recording (docs/live.md).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import queue
+import shlex
 import sys
 import threading
 import time
@@ -38,7 +40,7 @@ from imagetalk.live.speaker import LEAD_S, Speaker, whole
 from imagetalk.live.window import Window, find_cjk_font, load_pygame
 from imagetalk.types import MouthKey, Speech, Timeline
 
-__all__ = ["LivePlayer", "LiveStats", "play", "split_inputs", "find_cjk_font", "LEAD_S"]
+__all__ = ["LivePlayer", "LiveStats", "play", "split_inputs", "audio_command", "find_cjk_font", "LEAD_S"]
 
 
 @dataclass
@@ -182,10 +184,25 @@ class LivePlayer:
     # ------------------------------------------------------------------ actions
 
     def say(self, text: str) -> None:
-        """Speak ``text`` after whatever is being said (Enter in the window does this)."""
+        """Speak ``text`` after whatever is being said (Enter in the window does this).
+
+        ``/audio PATH [TEXT]`` speaks the recording at PATH instead, TEXT its transcript (:meth:`say_recording`).
+        """
         text = text.strip()
-        if text:
+        command = audio_command(text)
+        if command is not None:
+            if isinstance(command, str):
+                self._note(command)
+            else:
+                self.say_recording(*command)
+        elif text:
             self._speaker.submit(text, time.perf_counter())
+
+    def say_recording(self, path: str, text: str | None = None) -> None:
+        """Speak the recording at ``path`` after whatever is being said, with its own sound: each syllable of
+        ``text`` aligned in it, or, without ``text``, of the words recognised (shown as ``heard: ...``).
+        A recording that cannot be used is one line in the window, as a text that cannot be spoken."""
+        self._speaker.submit_recording(path, text, time.perf_counter())
 
     def next_image(self) -> None:
         """Show the next picture (Tab), fitting its mask the first time; pictures without a face are skipped."""
@@ -371,8 +388,8 @@ class LivePlayer:
                 return
             if isinstance(item, Piece):
                 self.schedule.add(item)
-            elif isinstance(item, ImageTalkError):
-                self._note(str(item))
+            elif isinstance(item, ImageTalkError | str):  # an error, or a note (the words heard)
+                self._note(" ".join(str(item).split()))
 
     def _show_face(self, face: pipeline.Face) -> None:
         # Only a new face makes a new view: a new utterance is only a new timeline.
@@ -417,6 +434,20 @@ class LivePlayer:
             pass
 
 
+def audio_command(line: str) -> tuple[str, str | None] | str | None:
+    """``/audio PATH [TEXT]`` typed in the prompt as ``(PATH, TEXT or None)``; a message for one without a path or
+    with unbalanced quotes; None for any other line. A path with spaces is quoted."""
+    if line != "/audio" and not line.startswith("/audio "):
+        return None
+    try:
+        words = shlex.split(line[len("/audio"):])
+    except ValueError as error:
+        return f"/audio: {error}; quote a path with spaces: /audio \"my talk.wav\" TEXT"
+    if not words:
+        return "/audio needs a recording: /audio PATH, or /audio PATH TEXT with its transcript"
+    return words[0], " ".join(words[1:]) or None
+
+
 def split_inputs(inputs: Sequence[str]) -> tuple[list[str], str | None]:
     """``IMAGE [IMAGE...] [TEXT]`` to images and text: the last argument is TEXT unless it names a file."""
     inputs = list(inputs)
@@ -427,11 +458,12 @@ def split_inputs(inputs: Sequence[str]) -> tuple[list[str], str | None]:
 
 def play(image_paths: Sequence[str], text: str | None = None, settings: pipeline.Settings = pipeline.Settings(),
          voice: str | None = None, *, seed: int = 0, fps: int = pipeline.LIVE_FPS, size: int = pipeline.LIVE_SIZE_PX,
-         stdin: bool = True,
-         headless: bool = False, max_seconds: float | None = None) -> int:
+         stdin: bool = True, headless: bool = False, max_seconds: float | None = None,
+         audio: str | None = None) -> int:
     """Open the live window (``imagetalk play``); return the exit code.
 
-    ``text``, if given, is spoken once the window is up. Lines typed in the
+    ``text``, if given, is spoken once the window is up; with ``audio``, the recording there is spoken
+    instead, ``text`` its transcript (recognised if None). Lines typed in the
     terminal are spoken too when ``stdin`` is set. Raises ImageTalkError (with
     its exit code) if the first image cannot be read or has no face, or if
     pygame or a display is missing.
@@ -444,7 +476,9 @@ def play(image_paths: Sequence[str], text: str | None = None, settings: pipeline
         raise ImageTalkError(f"cannot open a window ({error}); run it in a desktop session, or set "
                              "SDL_VIDEODRIVER=dummy to run without one") from None
     with player:
-        if text:
+        if audio is not None:
+            player.say_recording(audio, text)
+        elif text:
             player.say(text)
         if stdin:
             print("imagetalk: type Chinese text in the window or here and press Enter; Esc in the window quits",

@@ -4,11 +4,16 @@ Each text gets a request id. Its speech (in one go, or clause by clause when the
 ``speak_stream``) is padded with a lead silence, animated and converted to the output's samples;
 each piece is put on :attr:`Speaker.ready` as a :class:`~imagetalk.live.schedule.Piece`, then the
 request id to say that the text is done. A text that cannot be spoken puts its
-:class:`~imagetalk.errors.ImageTalkError` there instead, for the window to show.
+:class:`~imagetalk.errors.ImageTalkError` there instead, for the window to show; a note for the window
+(the words heard in a recording) is a ``str``.
+
+A recording (:meth:`Speaker.submit_recording`) is one piece: its own samples, each syllable of its
+transcript aligned in it, or of the words recognised (:func:`imagetalk.recorded.recorded_speech`).
 """
 
 from __future__ import annotations
 
+import os
 import queue
 import threading
 from collections.abc import Callable, Iterable, Iterator
@@ -27,6 +32,8 @@ LEAD_S = pipeline.PLAYBACK_LEAD_S
 _WARM_TEXT = "啊"
 
 Stream = Callable[[str, str, float], Iterable[Speech]]
+#: What a request speaks, made in the speaker's thread: Speech pieces that play back to back.
+Source = Callable[[], Iterable[Speech]]
 
 
 def whole(text: str, voice: str, rate: float) -> Iterator[Speech]:
@@ -70,8 +77,8 @@ class Speaker:
                  threaded: bool = True, warm: bool = True) -> None:
         self.settings, self.seed, self.stream = settings, seed, stream
         self.rate_hz, self.channels, self.threaded = rate_hz, channels, threaded
-        self.ready: queue.Queue[Piece | ImageTalkError | int] = queue.Queue()
-        self._requests: queue.Queue[tuple[int, str, float] | None] = queue.Queue()
+        self.ready: queue.Queue[Piece | ImageTalkError | str | int] = queue.Queue()
+        self._requests: queue.Queue[tuple[int, Source, float] | None] = queue.Queue()
         self._count = 0
         self._lock = threading.Lock()
         self.busy = 0
@@ -90,14 +97,31 @@ class Speaker:
 
         ``entered_s`` is ``time.perf_counter()`` when it was typed (for the latency figures).
         """
+        return self._submit(lambda: self.stream(text, self.settings.voice, self.settings.rate), entered_s)
+
+    def submit_recording(self, path: str | os.PathLike[str], text: str | None, entered_s: float) -> int:
+        """Speak the recording at ``path`` after what is before it, ``text`` its transcript (None: recognised,
+        and the words heard noted for the window); return its request id."""
+
+        def source() -> Iterator[Speech]:
+            from imagetalk import recorded  # the decoder and the aligner: only when a recording is spoken
+
+            speech, _match = recorded.recorded_speech(path, text)
+            if text is None or not text.strip():
+                self.ready.put(f"heard: {recorded.transcript_of(speech)}")
+            yield speech
+
+        return self._submit(source, entered_s)
+
+    def _submit(self, source: Source, entered_s: float) -> int:
         with self._lock:
             self._count += 1
             request = self._count
             self.busy += 1
         if self.threaded:
-            self._requests.put((request, text, entered_s))
+            self._requests.put((request, source, entered_s))
         else:
-            self._make(request, text, entered_s)
+            self._make(request, source, entered_s)
         return request
 
     def close(self) -> None:
@@ -119,9 +143,9 @@ class Speaker:
         while (job := self._requests.get()) is not None:
             self._make(*job)
 
-    def _make(self, request: int, text: str, entered_s: float) -> None:
+    def _make(self, request: int, source: Source, entered_s: float) -> None:
         try:
-            for index, speech in enumerate(self.stream(text, self.settings.voice, self.settings.rate)):
+            for index, speech in enumerate(source()):
                 lead = pipeline.lead_for(speech, self.settings, LEAD_S) if index == 0 else 0.0
                 padded = pipeline.pad_speech(speech, lead, 0.0)
                 timeline = pipeline.animate(padded, self.settings, self.seed)

@@ -21,7 +21,7 @@ from pydantic import ValidationError
 
 from imagetalk import pipeline, recorded
 from imagetalk.errors import ImageTalkError
-from imagetalk.types import Pause, Speech, Syllable
+from imagetalk.types import Speech
 from imagetalk.web.models import RecordingRequest, to_settings
 from imagetalk.web.routes.speak import streamed_answer
 from imagetalk.web.sessions import Session
@@ -29,7 +29,7 @@ from imagetalk.web.state import AppState, SessionDep, StateDep, WebError
 from imagetalk.web.streaming import StreamedUtterance
 from imagetalk.web.uploads import read_limited, upload_name, without_path
 
-__all__ = ["router", "parse_request", "heard_text"]
+__all__ = ["router", "parse_request"]
 
 router = APIRouter(prefix="/api/s/{session_id}")
 
@@ -41,12 +41,6 @@ def parse_request(body: str) -> RecordingRequest:
     except ValidationError as error:
         # The app's handler names the field after the first part of its location, as FastAPI's "body".
         raise RequestValidationError([{**e, "loc": ("body", *e["loc"])} for e in error.errors()]) from None
-
-
-def heard_text(speech: Speech) -> str:
-    """The syllables' text with the punctuation heard between them: sent back as the transcript, the
-    punctuation keeps the reading's pauses where the recogniser heard them."""
-    return "".join(item.text for item in speech.items if isinstance(item, Syllable | Pause))
 
 
 def _for_the_page(message: str, folder: Path) -> str:
@@ -92,5 +86,6 @@ def speak_recording(session: SessionDep, state: StateDep, file: Annotated[Upload
     data = read_limited(file, state.settings.max_upload_bytes, "recording")
     speech, match = _speech_of(state, data, upload_name(file.filename, "recording"), asked.text)
     utterance, first = _begin(state, session, asked, settings, speech, started)
-    first["recording"] = {"match": round(match, 3), "heard": None if asked.text.strip() else heard_text(speech)}
+    heard = None if asked.text.strip() else recorded.transcript_of(speech)
+    first["recording"] = {"match": round(match, 3), "heard": heard}
     return streamed_answer(session, utterance, first, settings)
