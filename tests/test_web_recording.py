@@ -169,8 +169,10 @@ def test_a_dropped_recording_is_heard_played_and_spoken_by_the_face(open_page, s
         page.uncheck("#blink")
         for name in ("jitter", "head"):
             page.eval_on_selector(f"#{name}", "(e) => { e.value = '0'; e.dispatchEvent(new Event('change')); }")
-        # A bad file first: one line on the page, and the face goes on.
-        _drop(page, b"not a sound" * 20, "broken.wav", "audio/wav")
+        # A bad file first, chosen with the button: one line on the page, and the face goes on.
+        broken = tmp_path / "broken.wav"
+        broken.write_bytes(b"not a sound" * 20)
+        page.set_input_files("#audio-file", str(broken))
         page.wait_for_selector("#error:not([hidden])")
         assert page.text_content("#error").startswith("cannot read 'broken.wav' as a recording")
         # No transcript ("the text is what it says" unticked): the server hears it, then aligns it.
@@ -197,4 +199,9 @@ def test_a_dropped_recording_is_heard_played_and_spoken_by_the_face(open_page, s
         heard = page.input_value("#text")
         assert len(heard) >= 12 and page.is_checked("#use-transcript"), heard
         assert heard in page.text_content("#recording-note")
-        assert page.is_enabled("#respeak")
+        # Sent again with the words (corrected or not) as its transcript: aligned, no longer heard.
+        page.click("#respeak")
+        page.wait_for_function(f"() => {{ const u = window.imagetalk.utt; return u.key && u.key !== {utt['key']!r} "
+                               "&& u.done; }", timeout=30000)
+        assert "the transcript matches the recording" in page.text_content("#recording-note")
+        assert page.is_hidden("#error")
