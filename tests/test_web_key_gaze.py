@@ -104,7 +104,8 @@ def test_the_gaze_sliders_set_save_and_stream_the_key_frames_gaze(open_page, ser
         view = session.posing_view()
         times = np.arange(stream["frames"]) / stream["fps"]
         expected = np.array([view.gaze(timeline, t) for t in times])
-        model = np.array([pipeline.FaceView.of(session.face).gaze(timeline, t) for t in times])
+        plain = pipeline.FaceView.of(session.face)  # the packaged key frames, without the user's gaze
+        model = np.array([plain.gaze(timeline, t) for t in times])
         assert np.abs(gaze - expected).max() <= 0.13, "the stream carries FaceView.gaze"
         middle = slice(len(times) // 4, 3 * len(times) // 4)
         turn = (expected - model)[middle]
