@@ -151,11 +151,11 @@ def test_say_speaks_with_a_syllable_pool(tmp_path, astronaut_png, capsys):
         assert 0.25 <= item["end"] - item["start"] <= 0.45
 
 
-def test_voices_lists_all_three(capsys):
+def test_voices_lists_every_voice(capsys):
     code, out, _ = run(["voices"], capsys)
     assert code == 0
     lines = out.strip().splitlines()
-    assert [line.split()[0] for line in lines] == ["neural", "espeak", "pool:DIR"]
+    assert [line.split()[0] for line in lines][:4] == ["neural", "espeak", "pool:DIR", "zm_yunjian"]
     assert "not cleared for commercial use" in lines[0] and "commercial use ok" in lines[1]
 
 

@@ -30,6 +30,8 @@ from imagetalk.speech import (
 )
 from imagetalk.types import Pause, Syllable
 
+KOKORO = ["zm_yunjian", "zm_yunyang", "zm_yunxi", "zm_yunxia", "zf_xiaobei", "zf_xiaoxiao", "zf_xiaoyi", "zf_xiaoni"]
+
 
 def syl(spoken: str, word: str = "") -> Syllable:
     return Syllable(text="字", pinyin=spoken, spoken=spoken, initial="", final="", zhuyin="", word=word)
@@ -37,7 +39,7 @@ def syl(spoken: str, word: str = "") -> Syllable:
 
 def test_the_registry_lists_each_voice_once_with_its_metadata():
     specs = voices()
-    assert [spec.label for spec in specs] == list(voice_names()) == ["neural", "espeak", "pool:DIR"]
+    assert [spec.label for spec in specs] == list(voice_names()) == ["neural", "espeak", "pool:DIR", *KOKORO]
     assert len({spec.name for spec in specs}) == len(specs)
     assert voice_names() == VOICE_NAMES and DEFAULT_VOICE in {spec.name for spec in specs}
     for spec in specs:
@@ -46,12 +48,16 @@ def test_the_registry_lists_each_voice_once_with_its_metadata():
         assert spec.fallback in ("", *voice_names())
         with pytest.raises(dataclasses.FrozenInstanceError):
             spec.note = "x"  # type: ignore[misc]
-    neural, espeak, pool = specs
+    neural, espeak, pool, *kokoro = specs
     # The neural voice's training data (Baker) is non-commercial as far as we know: never offer it as commercial.
     assert neural.neural and not neural.commercial and "non-commercial" in neural.licence
     assert neural.sample_rate == 24000 and neural.fallback == "espeak" and not neural.parametric
     assert espeak.commercial and "GPL-3.0" in espeak.licence and espeak.sample_rate == 22050 and not espeak.neural
     assert pool.parametric and pool.argument == "DIR" and pool.sample_rate == 0 and not pool.commercial
+    for spec in kokoro:  # Apache-2.0 weights and voices: cleared; and never swapped for an uncleared voice
+        assert spec.commercial and spec.neural and spec.engine == "kokoro" and spec.licence.startswith("Apache-2.0")
+        assert spec.sex == {"f": "female", "m": "male"}[spec.name[1]] and spec.fallback == "" and spec.fetch
+    assert {spec.name: spec.age for spec in kokoro if spec.age == "child"} == {"zm_yunxia": "child"}
 
 
 @pytest.fixture(scope="module")
@@ -79,7 +85,8 @@ def test_every_registered_voice_speaks(spec, espeak_pool):
 
 @pytest.mark.parametrize("name", ["robot", "", "pool", "neural:x", "espeak:", "Neural", None])
 def test_an_unknown_name_gives_one_line_listing_the_known_ones(name):
-    expected = f"unknown voice {name if isinstance(name, str) else repr(name)!r}; use one of: neural, espeak, pool:DIR"
+    expected = (f"unknown voice {name if isinstance(name, str) else repr(name)!r}; use one of: neural, espeak, "
+                f"pool:DIR, {', '.join(KOKORO)}")
     with pytest.raises(VoiceError) as made:
         get_voice(name)  # type: ignore[arg-type]
     with pytest.raises(SettingsError) as checked:
@@ -108,7 +115,7 @@ def test_register_adds_a_voice_everyone_then_knows(monkeypatch):
     assert voices()[-1] is spec and voice_names()[-1] == "quick"
     check_voice_name("quick")
     assert get_voice("quick").name == "espeak"
-    with pytest.raises(VoiceError, match="pool:DIR, quick$"):
+    with pytest.raises(VoiceError, match="zf_xiaoni, quick$"):
         get_voice("robot")
     with pytest.raises(ValueError, match="registered already"):
         register(espeak)
@@ -135,16 +142,18 @@ def test_unknown_voice_lists_known_ones():
         get_voice("robot")
     for name in ("neural", "espeak", "pool:DIR"):
         assert name in str(info.value)
-    assert set(VOICE_NAMES) == {"neural", "espeak", "pool:DIR"}
+    assert set(VOICE_NAMES) == {"neural", "espeak", "pool:DIR", *KOKORO}
 
 
 def test_list_voices():
     infos = list_voices()
-    assert [v.name for v in infos] == ["neural", "espeak", "pool:DIR"]
+    assert [v.name for v in infos] == ["neural", "espeak", "pool:DIR", *KOKORO]
     assert all(isinstance(v, VoiceInfo) for v in infos)
     neural = infos[0]
     assert neural.sample_rate == 24000 and "non-commercial" in neural.licence
-    assert [v.commercial for v in infos] == [spec.commercial for spec in voices()] == [False, True, False]
+    assert [v.commercial for v in infos] == [spec.commercial for spec in voices()] == [False, True, False,
+                                                                                      *[True] * len(KOKORO)]
+    assert [(v.sex, v.age) for v in infos[:3]] == [("female", "adult"), ("female", "adult"), ("", "")]
     with pytest.raises(AttributeError):
         neural.name = "x"  # frozen
 

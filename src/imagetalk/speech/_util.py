@@ -75,6 +75,37 @@ def words(syllables: Sequence[Syllable]) -> list[int]:
     return out
 
 
+def word_pieces(n: int, word_of: list[int], limit: int) -> list[tuple[int, int]]:
+    """Cut ``n`` syllables into balanced pieces of at most ``limit``, at word boundaries where possible."""
+    if n <= limit:
+        return [(0, n)]
+    count = -(-n // limit)
+    cuts, start = [], 0
+    for k in range(1, count):
+        ideal = round(k * n / count)
+        # nearest word boundary to the ideal cut, keeping the piece within the limit
+        best = ideal
+        for d in range(0, 8):
+            for c in (ideal - d, ideal + d):
+                if start < c < n and c - start <= limit and word_of[c] != word_of[c - 1]:
+                    best = c
+                    break
+            else:
+                continue
+            break
+        best = min(max(best, start + 1), start + limit)
+        cuts.append((start, best))
+        start = best
+    cuts.append((start, n))
+    out: list[tuple[int, int]] = []
+    for a, b in cuts:  # the last piece may still be too long if the cuts drifted: split it plainly
+        while b - a > limit:
+            out.append((a, a + limit))
+            a += limit
+        out.append((a, b))
+    return out
+
+
 def fade(audio: np.ndarray, sample_rate: int, seconds: float = 0.003, *, start: bool = True,
          end: bool = True) -> np.ndarray:
     """Short linear fade in and out, so a cut between samples does not click (in place; returned).

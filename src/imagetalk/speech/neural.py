@@ -55,7 +55,16 @@ from pathlib import Path
 import numpy as np
 
 from imagetalk.errors import TextInputError, VoiceError
-from imagetalk.speech._util import check_items, check_rate, clauses, fade, join_speech, silence_speech, words
+from imagetalk.speech._util import (
+    check_items,
+    check_rate,
+    clauses,
+    fade,
+    join_speech,
+    silence_speech,
+    word_pieces,
+    words,
+)
 from imagetalk.speech.neural_model import (
     _ENGINE_LOCK,
     HOP,
@@ -171,37 +180,6 @@ def _phones(syllable: Syllable) -> tuple[str, ...]:
     return phones
 
 
-def _pieces(n: int, word_of: list[int], limit: int) -> list[tuple[int, int]]:
-    """Cut ``n`` syllables into balanced pieces of at most ``limit``, at word boundaries where possible."""
-    if n <= limit:
-        return [(0, n)]
-    count = -(-n // limit)
-    cuts, start = [], 0
-    for k in range(1, count):
-        ideal = round(k * n / count)
-        # nearest word boundary to the ideal cut, keeping the piece within the limit
-        best = ideal
-        for d in range(0, 8):
-            for c in (ideal - d, ideal + d):
-                if start < c < n and c - start <= limit and word_of[c] != word_of[c - 1]:
-                    best = c
-                    break
-            else:
-                continue
-            break
-        best = min(max(best, start + 1), start + limit)
-        cuts.append((start, best))
-        start = best
-    cuts.append((start, n))
-    out: list[tuple[int, int]] = []
-    for a, b in cuts:  # the last piece may still be too long if the cuts drifted: split it plainly
-        while b - a > limit:
-            out.append((a, a + limit))
-            a += limit
-        out.append((a, b))
-    return out
-
-
 def _voiced_tail(audio: np.ndarray, start: int, frames: int) -> int:
     """Samples of the closing ``sil`` to keep: the last syllable's rhyme decays into it.
 
@@ -301,7 +279,7 @@ class NeuralVoice:
                 continue
             syllables: list[Syllable] = [it for it in items[a : a + n_syl]]  # type: ignore[misc]
             word_of = words(syllables)
-            pieces = _pieces(n_syl, word_of, _MAX_SYLLABLES)
+            pieces = word_pieces(n_syl, word_of, _MAX_SYLLABLES)
             for k, (p, q) in enumerate(pieces):
                 pauses = items[a + n_syl : b] if k == len(pieces) - 1 else ()  # the clause's pauses go last
                 yield from self._speak_piece(syllables[p:q], phones[a + p : a + q], word_of[p:q], rate, pauses,
