@@ -99,20 +99,25 @@ class KokoroVoiceInfo:
     note: str
 
 
-# Pitch and gain measured with tools/kokoro_gains.py on its eight sentences (see docs/voices.md).
+# Median pitch and gain: tools/kokoro_gains.py, four everyday sentences each; the real-time factor:
+# benchmarks/bench_voices.py (see docs/voices.md).
 KOKORO_VOICES = (
-    KokoroVoiceInfo("zm_yunjian", "male", "adult", 0.0, 0.0, 0.0, "man, low and calm"),
-    KokoroVoiceInfo("zm_yunyang", "male", "adult", 0.0, 0.0, 0.0, "man, newsreader"),
-    KokoroVoiceInfo("zm_yunxi", "male", "adult", 0.0, 0.0, 0.0, "young man, light"),
-    KokoroVoiceInfo("zm_yunxia", "male", "child", 0.0, 0.0, 0.0, "boy (labelled a man; sounds about ten)"),
-    KokoroVoiceInfo("zf_xiaobei", "female", "adult", 0.0, 0.0, 0.0, "woman"),
-    KokoroVoiceInfo("zf_xiaoxiao", "female", "adult", 0.0, 0.0, 0.0, "woman, bright"),
-    KokoroVoiceInfo("zf_xiaoyi", "female", "adult", 0.0, 0.0, 0.0, "young woman"),
-    KokoroVoiceInfo("zf_xiaoni", "female", "adult", 0.0, 0.0, 0.0, "woman; tones often garbled"),
+    KokoroVoiceInfo("zm_yunjian", "male", "adult", 126, 4.4, 0.0, "man"),
+    KokoroVoiceInfo("zm_yunyang", "male", "adult", 128, 7.2, 0.0, "man; its tones are less sure"),
+    KokoroVoiceInfo("zm_yunxi", "male", "adult", 175, 4.5, 0.0, "young man, a light voice"),
+    KokoroVoiceInfo("zm_yunxia", "male", "child", 300, 4.0, 0.0, "boy: Kokoro labels it male, its pitch is a child's"),
+    KokoroVoiceInfo("zf_xiaobei", "female", "adult", 253, 3.9, 0.0, "woman"),
+    KokoroVoiceInfo("zf_xiaoxiao", "female", "adult", 247, 0.1, 0.0, "woman"),
+    KokoroVoiceInfo("zf_xiaoyi", "female", "adult", 304, 2.3, 0.0, "woman, a high voice"),
+    KokoroVoiceInfo("zf_xiaoni", "female", "adult", 242, 1.7, 0.0, "woman; its tones are often garbled"),
 )
 
 _MAX_SYLLABLES = 40  # per model call: about 200 phonemes, well under the 510 a call takes
 _PEAK = 0.97  # no sample is scaled past this
+# No token lasts longer than this many 25 ms frames at rate 1 (longer at slower rates): Mandarin phonemes
+# last 1-5, only the pads and the last tokens' silence more, and that silence is cut anyway.
+_CAP_FRAMES = 8
+_GRID_LEAD = FRAME  # samples by which the sound comes before the predicted durations (see _speak_piece)
 _TRIM_DB = -40.0  # trimmed where the voice falls this far below the clause's loudest frame ...
 _HOP = 240  # ... measured in 10 ms frames
 _LEAD_MAX_S = 0.1  # the first sound may start up to this long before its phoneme's frame
@@ -311,7 +316,7 @@ class KokoroVoice:
         ids, owner = _tokens(syllables, word_of, end)
         style = self._styles[min(len(ids), MAX_PHONEMES) - 1]
         with ENGINE_LOCK:
-            audio, durations = KokoroEngine.get(ensure_kokoro_model).run(ids, style, rate)
+            audio, durations = KokoroEngine.get(ensure_kokoro_model).run(ids, style, rate, round(_CAP_FRAMES / rate))
         if len(durations) != len(ids) + 2 or len(audio) != FRAME * int(durations.sum()):
             raise VoiceError(f"the Kokoro model gave {len(audio)} samples for {int(durations.sum())} frames of "
                              f"{len(durations)} tokens; use --voice neural")
@@ -320,6 +325,10 @@ class KokoroVoice:
         n = len(syllables)
         starts = np.array([edges[1 + np.nonzero(owner_arr == k)[0][0]] for k in range(n)], np.int64)
         ends = np.array([edges[2 + np.nonzero(owner_arr == k)[0][-1]] for k in range(n)], np.int64)
+        # The sound leads the duration grid by about a frame (energy dips fall 30-35 ms before the grid's
+        # syllable boundaries, 10 ms for the neural voice): move the boundaries inside the piece by one.
+        starts[1:] -= _GRID_LEAD
+        ends[:-1] -= _GRID_LEAD
         lo, hi = voiced_bounds(audio, int(starts[0]), int(starts[-1]))
         starts[0], ends[-1] = lo, hi
         piece = fade(audio[lo:hi].copy(), SAMPLE_RATE, 0.002)

@@ -36,7 +36,7 @@ from imagetalk.errors import VoiceError
 from imagetalk.speech.neural_model import cache_dir
 
 __all__ = ["KOKORO_MODEL_NAME", "FRAME", "SAMPLE_RATE", "kokoro_model_path", "ensure_kokoro_model", "with_output",
-           "KokoroEngine"]
+           "with_duration_cap", "KokoroEngine"]
 
 KOKORO_MODEL_NAME = "kokoro-v1.0.int8.onnx"
 KOKORO_MODEL_SHA256 = "6e742170d309016e5891a994e1ce1559c702a2ccd0075e67ef7157974f6406cb"
@@ -169,15 +169,23 @@ def _encode_varint(value: int) -> bytes:
 
 
 _GRAPH_FIELD = 7  # ModelProto.graph
-_OUTPUT_FIELD = 12  # GraphProto.output (repeated ValueInfoProto; field 1 of that is its name)
+_NODE_FIELD, _INPUT_FIELD, _OUTPUT_FIELD = 1, 11, 12  # GraphProto.node, .input, .output
+_INT64 = 7  # TensorProto.DataType.INT64
+DURATION_CAP = "duration_cap"  # the graph input added by with_duration_cap
+_UNCAPPED = "/encoder/Cast_uncapped"  # the durations before the cap: a name as long as DURATIONS
 
 
-def with_output(model: bytes, name: str) -> bytes:
-    """An ONNX model (serialized ``ModelProto``) with the tensor ``name`` added to its graph's outputs.
+def _field(number: int, data: bytes) -> bytes:
+    """One length-delimited protobuf field."""
+    return _encode_varint(number << 3 | 2) + _encode_varint(len(data)) + data
+
+
+def _append_to_graph(model: bytes, addition: bytes) -> bytes:
+    """``model`` (a serialized ModelProto) with the serialized GraphProto fields ``addition`` appended to its graph.
 
     Protobuf fields may come in any order and repeated ones may be appended,
-    so one ``output`` entry holding only the name is added at the end of the
-    graph message, whose length prefix is rewritten. Nothing else changes.
+    so the graph message is extended at its end and its length prefix
+    rewritten; nothing else changes.
 
     Raises
     ------
@@ -185,8 +193,6 @@ def with_output(model: bytes, name: str) -> bytes:
         If ``model`` is not a protobuf message with a graph.
     """
     buf = memoryview(model)
-    entry = b"\x0a" + _encode_varint(len(name.encode())) + name.encode()
-    addition = _encode_varint(_OUTPUT_FIELD << 3 | 2) + _encode_varint(len(entry)) + entry
     parts: list[bytes | memoryview] = []
     i, found = 0, False
     while i < len(buf):
@@ -212,6 +218,45 @@ def with_output(model: bytes, name: str) -> bytes:
     return b"".join(parts)
 
 
+def with_output(model: bytes, name: str) -> bytes:
+    """An ONNX model (serialized ``ModelProto``) with the tensor ``name`` added to its graph's outputs.
+
+    One ``output`` entry holding only the name (a ``ValueInfoProto``) is appended to the graph.
+
+    Raises
+    ------
+    ValueError
+        If ``model`` is not a protobuf message with a graph.
+    """
+    return _append_to_graph(model, _field(_OUTPUT_FIELD, _field(1, name.encode())))
+
+
+def with_duration_cap(model: bytes) -> bytes:
+    """Kokoro's graph with every token's duration capped by a new int64 scalar input, :data:`DURATION_CAP`.
+
+    Why: the first pad is given about 0.4 s and the last tokens 0.9 s, all
+    silence that the decoder (two thirds of the time) makes only to be
+    trimmed. The Cast node that writes the durations is renamed to write
+    :data:`_UNCAPPED` (a name of the same length, so the bytes before it keep
+    their lengths), and an appended ``Min(_UNCAPPED, duration_cap)`` writes
+    the old name, which every reader of the durations reads as before.
+
+    Raises
+    ------
+    ValueError
+        If the graph does not have exactly one node writing :data:`DURATIONS`.
+    """
+    old = _field(2, DURATIONS.encode())  # NodeProto.output
+    if model.count(old) != 1 or len(_UNCAPPED) != len(DURATIONS):
+        raise ValueError(f"not Kokoro's graph: {model.count(old)} nodes write {DURATIONS}")
+    model = model.replace(old, _field(2, _UNCAPPED.encode()))
+    node = (_field(1, _UNCAPPED.encode()) + _field(1, DURATION_CAP.encode()) + _field(2, DURATIONS.encode())
+            + _field(3, b"imagetalk_duration_cap") + _field(4, b"Min"))
+    scalar = _encode_varint(1 << 3) + _encode_varint(_INT64) + _field(2, b"")  # TensorTypeProto: int64, shape []
+    graph_input = _field(1, DURATION_CAP.encode()) + _field(2, _field(1, scalar))  # ValueInfoProto: name, type
+    return _append_to_graph(model, _field(_NODE_FIELD, node) + _field(_INPUT_FIELD, graph_input))
+
+
 # ----------------------------------------------------------------------------- the session
 
 
@@ -230,7 +275,7 @@ class KokoroEngine:
         import onnxruntime as ort
 
         try:
-            content = with_output(model.read_bytes(), DURATIONS)
+            content = with_output(with_duration_cap(model.read_bytes()), DURATIONS)
         except (OSError, ValueError) as exc:
             raise VoiceError(f"the Kokoro model {str(model)!r} is damaged ({exc}); delete it and run: "
                              "imagetalk setup") from None
@@ -253,14 +298,16 @@ class KokoroEngine:
             cls._instance = cls(fetch())
         return cls._instance
 
-    def run(self, tokens: list[int], style: np.ndarray, speed: float) -> tuple[np.ndarray, np.ndarray]:
+    def run(self, tokens: list[int], style: np.ndarray, speed: float, cap: int) -> tuple[np.ndarray, np.ndarray]:
         """Audio (float32, 24 kHz) and each token's duration in frames, for phoneme ids framed by pads.
 
-        ``tokens`` are the phoneme ids without the pads; ``style`` is the voice's row for their count.
+        ``tokens`` are the phoneme ids without the pads; ``style`` is the voice's row for their count;
+        no token lasts more than ``cap`` frames.
         """
         ids = np.array([[0, *tokens, 0]], np.int64)
         audio, durations = self.session.run(None, {"tokens": ids, "style": style.reshape(1, 256).astype(np.float32),
-                                                   "speed": np.array([speed], np.float32)})
+                                                   "speed": np.array([speed], np.float32),
+                                                   DURATION_CAP: np.array(cap, np.int64)})
         return np.asarray(audio, np.float32).ravel(), np.asarray(durations, np.int64).ravel()
 
 
