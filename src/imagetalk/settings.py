@@ -65,7 +65,9 @@ class Settings:
     fps: int = option(30, "frames per second", flag="--fps", low=1, high=120)
     size: int | None = option(None, "long side of the video in pixels (default: the image's own, at most 1920)",
                               flag="--size", low=32, high=4096, unit="pixels", metavar="PX")
-    voice: str = option(DEFAULT_VOICE, "the voice; see 'imagetalk voices'", flag="--voice", metavar="NAME")
+    voice: str = option(DEFAULT_VOICE, "the voice; see 'imagetalk voices'. For commercial work use a Kokoro voice "
+                        "(Apache-2.0): zm_yunjian or zm_yunyang (men), zf_xiaobei or zf_xiaoxiao (women); the "
+                        "default neural voice's training data is non-commercial", flag="--voice", metavar="NAME")
     rate: float = option(1.0, "speaking rate", flag="--rate", low=0.5, high=2.0)
     timing: TimingRules = option(default_factory=TimingRules, help="the paper's timing rules")
     life: LifeSettings = option(default_factory=LifeSettings, help="blinking, head motion, perturbation and gaze")

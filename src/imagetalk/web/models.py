@@ -44,11 +44,23 @@ class LifeChoices:
         The coarticulation methods; the first is the default.
     ranges : dict of str to Range
         ``rate``, ``strength`` (of the emotion), ``head`` (motion) and ``jitter`` (px).
+    voice_labels : dict of str to str
+        What the page shows for each voice: who it sounds like and whether it is cleared for commercial use.
     """
 
     voices: tuple[str, ...]
     coarticulation: tuple[str, ...]
     ranges: dict[str, Range]
+    voice_labels: dict[str, str]
+
+
+_WHO = {("female", "adult"): "woman", ("male", "adult"): "man", ("male", "child"): "boy", ("female", "child"): "girl"}
+
+
+def _voice_label(spec) -> str:
+    who = _WHO.get((spec.sex, spec.age), "")
+    use = "commercial use ok" if spec.commercial else "not for commercial use"
+    return f"{spec.name}: {who}, {use}" if who else f"{spec.name}: {use}"
 
 
 def _range(cls: type, name: str) -> Range:
@@ -62,8 +74,10 @@ def life_choices() -> LifeChoices:
     """
     default = default_of(pipeline.Settings, "voice")
     # A voice that takes an argument (pool:DIR) would let a browser name a folder on the server.
-    named = [spec.name for spec in pipeline.voices() if not spec.parametric]
-    voices = tuple(sorted(named, key=lambda name: name != default))
+    named = [spec for spec in pipeline.voices() if not spec.parametric]
+    # The default first, then women, men and children, so the list reads by who is speaking.
+    ordered = sorted(named, key=lambda spec: (spec.name != default, spec.age == "child", spec.sex != "female"))
+    voices = tuple(spec.name for spec in ordered)
     methods = option_of(pipeline.TimingRules, "coarticulation").choices or ()
     method = default_of(pipeline.TimingRules, "coarticulation")
     return LifeChoices(voices=voices, coarticulation=tuple(sorted(methods, key=lambda name: name != method)),
@@ -71,7 +85,8 @@ def life_choices() -> LifeChoices:
                                # The page's slider starts at a clear but not full emotion.
                                "strength": Range(0.7, 0.0, 1.0),
                                "head": _range(pipeline.LifeSettings, "head"),
-                               "jitter": _range(pipeline.LifeSettings, "jitter_px")})
+                               "jitter": _range(pipeline.LifeSettings, "jitter_px")},
+                       voice_labels={spec.name: _voice_label(spec) for spec in named})
 
 
 CHOICES = life_choices()

@@ -36,7 +36,8 @@ def info(state: StateDep):
     expression editor's jaw and lip parameters (``articulation``: each one's range and meaning) and its key-frame
     gaze (``gaze``: x and y, degrees)."""
     generic = generic_mask()
-    return {"voices": list(CHOICES.voices), "sample_rates": dict(state.sample_rates),
+    return {"voices": list(CHOICES.voices), "voice_labels": dict(CHOICES.voice_labels),
+            "sample_rates": dict(state.sample_rates),
             "emotions": list(pipeline.EMOTIONS), "coarticulation": list(CHOICES.coarticulation),
             "ranges": {name: {"default": r.default, "low": r.low, "high": r.high}
                        for name, r in CHOICES.ranges.items()},

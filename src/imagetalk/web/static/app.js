@@ -210,7 +210,7 @@ const METHOD_LABELS = { continuous: "continuous (b)", neutral: "neutral (a)" };
 // declarations: the page repeats no default and no bound.
 function applyChoices(info) {
   const options = (names, label) => names.map((name) => new Option(label(name), name));
-  $("voice").replaceChildren(...options(info.voices, (name) => name));
+  $("voice").replaceChildren(...options(info.voices, (name) => (info.voice_labels || {})[name] || name));
   $("coarticulation").replaceChildren(...options(info.coarticulation, (name) => METHOD_LABELS[name] || name));
   $("emotion").append(...options(info.emotions, (name) => name));
   for (const [name, range] of Object.entries(info.ranges || {})) {
