@@ -21,8 +21,8 @@ How it works, and why:
 * **One loudness.** Each voice's output is scaled by a fixed gain measured
   once (``tools/kokoro_gains.py``, pyloudnorm, -16 LUFS over everyday
   sentences), so every clause of a voice is scaled alike and voices match
-  each other; a clause whose peak would pass 0.97 is scaled down to it
-  instead, so nothing clips.
+  each other; the rare samples that would then pass 0.8 are bent smoothly
+  under 0.98 (:func:`soft_limit`), so nothing clips.
 * **Voices** are style tables (``data/voices/NAME.bin``, float32 [510, 256]:
   one row per phoneme count) shipped in the package; see ``PROVENANCE.md``
   there. A call takes at most 510 phonemes, so clauses are cut at word
@@ -62,7 +62,7 @@ from imagetalk.speech.pinyin import parse_spoken
 from imagetalk.types import Item, Pause, Speech, Syllable
 
 __all__ = ["KokoroVoice", "KokoroVoiceInfo", "KOKORO_VOICES", "KOKORO_LICENCE", "syllable_phonemes",
-           "kokoro_installed"]
+           "kokoro_installed", "soft_limit", "voiced_bounds", "clause_end_symbol"]
 
 KOKORO_LICENCE = ("Apache-2.0 (Kokoro-82M v1.0 weights and voices, hexgrad; int8 ONNX export by kokoro-onnx, MIT; "
                   "misaki, Apache-2.0)")
@@ -103,20 +103,18 @@ class KokoroVoiceInfo:
 # benchmarks/bench_voices.py (see docs/voices.md).
 KOKORO_VOICES = (
     KokoroVoiceInfo("zm_yunjian", "male", "adult", 126, 4.4, 0.0, "man"),
-    KokoroVoiceInfo("zm_yunyang", "male", "adult", 128, 7.2, 0.0, "man; its tones are less sure"),
+    KokoroVoiceInfo("zm_yunyang", "male", "adult", 128, 6.9, 0.0, "man; its tones are less sure"),
     KokoroVoiceInfo("zm_yunxi", "male", "adult", 175, 4.5, 0.0, "young man, a light voice"),
     KokoroVoiceInfo("zm_yunxia", "male", "child", 300, 4.0, 0.0, "boy: Kokoro labels it male, its pitch is a child's"),
     KokoroVoiceInfo("zf_xiaobei", "female", "adult", 253, 3.9, 0.0, "woman"),
-    KokoroVoiceInfo("zf_xiaoxiao", "female", "adult", 247, 0.1, 0.0, "woman"),
+    KokoroVoiceInfo("zf_xiaoxiao", "female", "adult", 247, -0.4, 0.0, "woman"),
     KokoroVoiceInfo("zf_xiaoyi", "female", "adult", 304, 2.3, 0.0, "woman, a high voice"),
     KokoroVoiceInfo("zf_xiaoni", "female", "adult", 242, 1.7, 0.0, "woman; its tones are often garbled"),
 )
 
 _MAX_SYLLABLES = 40  # per model call: about 200 phonemes, well under the 510 a call takes
-_PEAK = 0.97  # no sample is scaled past this
-# No token lasts longer than this many 25 ms frames at rate 1 (longer at slower rates): Mandarin phonemes
-# last 1-5, only the pads and the last tokens' silence more, and that silence is cut anyway.
-_CAP_FRAMES = 8
+_KNEE = 0.8  # samples louder than this are bent smoothly towards ...
+_CEILING = 0.98  # ... this, which none reaches
 _GRID_LEAD = FRAME  # samples by which the sound comes before the predicted durations (see _speak_piece)
 _TRIM_DB = -40.0  # trimmed where the voice falls this far below the clause's loudest frame ...
 _HOP = 240  # ... measured in 10 ms frames
@@ -181,6 +179,24 @@ def _styles(name: str) -> np.ndarray:
     if len(raw) != MAX_PHONEMES * 256 * 4:
         raise VoiceError(f"the voice file of {name!r} is damaged ({len(raw)} bytes); reinstall imagetalk")
     return np.frombuffer(raw, "<f4").reshape(MAX_PHONEMES, 256)
+
+
+def soft_limit(audio: np.ndarray) -> np.ndarray:
+    """Samples above the knee bent smoothly (tanh) under the ceiling; those below it unchanged.
+
+    Why not scale a clause down to its peak: that makes clauses with one loud
+    plosive quieter than their neighbours, and a fixed gain then no longer
+    gives one loudness. Only the rare peaks above 0.8 are touched.
+    """
+    magnitude = np.abs(audio)
+    over = magnitude > _KNEE
+    if not over.any():
+        return audio
+    room = _CEILING - _KNEE
+    bent = _KNEE + room * np.tanh((magnitude[over] - _KNEE) / room)
+    out = audio.copy()
+    out[over] = np.sign(audio[over]) * bent
+    return out
 
 
 def _frame_power(audio: np.ndarray) -> np.ndarray:
@@ -316,7 +332,7 @@ class KokoroVoice:
         ids, owner = _tokens(syllables, word_of, end)
         style = self._styles[min(len(ids), MAX_PHONEMES) - 1]
         with ENGINE_LOCK:
-            audio, durations = KokoroEngine.get(ensure_kokoro_model).run(ids, style, rate, round(_CAP_FRAMES / rate))
+            audio, durations = KokoroEngine.get(ensure_kokoro_model).run(ids, style, rate)
         if len(durations) != len(ids) + 2 or len(audio) != FRAME * int(durations.sum()):
             raise VoiceError(f"the Kokoro model gave {len(audio)} samples for {int(durations.sum())} frames of "
                              f"{len(durations)} tokens; use --voice neural")
@@ -332,15 +348,10 @@ class KokoroVoice:
         lo, hi = voiced_bounds(audio, int(starts[0]), int(starts[-1]))
         starts[0], ends[-1] = lo, hi
         piece = fade(audio[lo:hi].copy(), SAMPLE_RATE, 0.002)
-        piece *= self._gain(piece)
+        piece = soft_limit(piece * np.float32(10 ** (self.info.gain_db / 20)))
         spans = tuple((float(s - lo) / SAMPLE_RATE, float(e - lo) / SAMPLE_RATE) for s, e in zip(starts, ends,
                                                                                                   strict=True))
         return Speech(piece, SAMPLE_RATE, tuple(syllables), spans, self.name)
-
-    def _gain(self, audio: np.ndarray) -> np.float32:
-        gain = 10 ** (self.info.gain_db / 20)
-        peak = float(np.abs(audio).max()) if len(audio) else 0.0
-        return np.float32(min(gain, _PEAK / peak) if peak > 0 else gain)
 
 
 def clause_end_symbol(pause: Pause | None) -> str:

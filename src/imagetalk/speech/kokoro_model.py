@@ -36,7 +36,7 @@ from imagetalk.errors import VoiceError
 from imagetalk.speech.neural_model import cache_dir
 
 __all__ = ["KOKORO_MODEL_NAME", "FRAME", "SAMPLE_RATE", "kokoro_model_path", "ensure_kokoro_model", "with_output",
-           "with_duration_cap", "KokoroEngine"]
+           "KokoroEngine"]
 
 KOKORO_MODEL_NAME = "kokoro-v1.0.int8.onnx"
 KOKORO_MODEL_SHA256 = "6e742170d309016e5891a994e1ce1559c702a2ccd0075e67ef7157974f6406cb"
@@ -169,10 +169,7 @@ def _encode_varint(value: int) -> bytes:
 
 
 _GRAPH_FIELD = 7  # ModelProto.graph
-_NODE_FIELD, _INPUT_FIELD, _OUTPUT_FIELD = 1, 11, 12  # GraphProto.node, .input, .output
-_INT64 = 7  # TensorProto.DataType.INT64
-DURATION_CAP = "duration_cap"  # the graph input added by with_duration_cap
-_UNCAPPED = "/encoder/Cast_uncapped"  # the durations before the cap: a name as long as DURATIONS
+_OUTPUT_FIELD = 12  # GraphProto.output
 
 
 def _field(number: int, data: bytes) -> bytes:
@@ -231,32 +228,6 @@ def with_output(model: bytes, name: str) -> bytes:
     return _append_to_graph(model, _field(_OUTPUT_FIELD, _field(1, name.encode())))
 
 
-def with_duration_cap(model: bytes) -> bytes:
-    """Kokoro's graph with every token's duration capped by a new int64 scalar input, :data:`DURATION_CAP`.
-
-    Why: the first pad is given about 0.4 s and the last tokens 0.9 s, all
-    silence that the decoder (two thirds of the time) makes only to be
-    trimmed. The Cast node that writes the durations is renamed to write
-    :data:`_UNCAPPED` (a name of the same length, so the bytes before it keep
-    their lengths), and an appended ``Min(_UNCAPPED, duration_cap)`` writes
-    the old name, which every reader of the durations reads as before.
-
-    Raises
-    ------
-    ValueError
-        If the graph does not have exactly one node writing :data:`DURATIONS`.
-    """
-    old = _field(2, DURATIONS.encode())  # NodeProto.output
-    if model.count(old) != 1 or len(_UNCAPPED) != len(DURATIONS):
-        raise ValueError(f"not Kokoro's graph: {model.count(old)} nodes write {DURATIONS}")
-    model = model.replace(old, _field(2, _UNCAPPED.encode()))
-    node = (_field(1, _UNCAPPED.encode()) + _field(1, DURATION_CAP.encode()) + _field(2, DURATIONS.encode())
-            + _field(3, b"imagetalk_duration_cap") + _field(4, b"Min"))
-    scalar = _encode_varint(1 << 3) + _encode_varint(_INT64) + _field(2, b"")  # TensorTypeProto: int64, shape []
-    graph_input = _field(1, DURATION_CAP.encode()) + _field(2, _field(1, scalar))  # ValueInfoProto: name, type
-    return _append_to_graph(model, _field(_NODE_FIELD, node) + _field(_INPUT_FIELD, graph_input))
-
-
 # ----------------------------------------------------------------------------- the session
 
 
@@ -275,7 +246,7 @@ class KokoroEngine:
         import onnxruntime as ort
 
         try:
-            content = with_output(with_duration_cap(model.read_bytes()), DURATIONS)
+            content = with_output(model.read_bytes(), DURATIONS)
         except (OSError, ValueError) as exc:
             raise VoiceError(f"the Kokoro model {str(model)!r} is damaged ({exc}); delete it and run: "
                              "imagetalk setup") from None
@@ -298,16 +269,14 @@ class KokoroEngine:
             cls._instance = cls(fetch())
         return cls._instance
 
-    def run(self, tokens: list[int], style: np.ndarray, speed: float, cap: int) -> tuple[np.ndarray, np.ndarray]:
+    def run(self, tokens: list[int], style: np.ndarray, speed: float) -> tuple[np.ndarray, np.ndarray]:
         """Audio (float32, 24 kHz) and each token's duration in frames, for phoneme ids framed by pads.
 
-        ``tokens`` are the phoneme ids without the pads; ``style`` is the voice's row for their count;
-        no token lasts more than ``cap`` frames.
+        ``tokens`` are the phoneme ids without the pads; ``style`` is the voice's row for their count.
         """
         ids = np.array([[0, *tokens, 0]], np.int64)
         audio, durations = self.session.run(None, {"tokens": ids, "style": style.reshape(1, 256).astype(np.float32),
-                                                   "speed": np.array([speed], np.float32),
-                                                   DURATION_CAP: np.array(cap, np.int64)})
+                                                   "speed": np.array([speed], np.float32)})
         return np.asarray(audio, np.float32).ravel(), np.asarray(durations, np.int64).ravel()
 
 
