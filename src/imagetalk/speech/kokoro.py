@@ -99,17 +99,18 @@ class KokoroVoiceInfo:
     note: str
 
 
-# Median pitch and gain: tools/kokoro_gains.py, four everyday sentences each; the real-time factor:
-# benchmarks/bench_voices.py (see docs/voices.md).
+# Median pitch and gain: tools/kokoro_gains.py, four everyday sentences each. Real-time factor:
+# benchmarks/bench_voices.py --identity on the shared 2-core machine at load 4-6, where the neural voice
+# measured 0.25 in the same run (see docs/voices.md).
 KOKORO_VOICES = (
-    KokoroVoiceInfo("zm_yunjian", "male", "adult", 126, 4.4, 0.0, "man"),
-    KokoroVoiceInfo("zm_yunyang", "male", "adult", 128, 6.9, 0.0, "man; its tones are less sure"),
-    KokoroVoiceInfo("zm_yunxi", "male", "adult", 175, 4.5, 0.0, "young man, a light voice"),
-    KokoroVoiceInfo("zm_yunxia", "male", "child", 300, 4.0, 0.0, "boy: Kokoro labels it male, its pitch is a child's"),
-    KokoroVoiceInfo("zf_xiaobei", "female", "adult", 253, 3.9, 0.0, "woman"),
-    KokoroVoiceInfo("zf_xiaoxiao", "female", "adult", 247, -0.4, 0.0, "woman"),
-    KokoroVoiceInfo("zf_xiaoyi", "female", "adult", 304, 2.3, 0.0, "woman, a high voice"),
-    KokoroVoiceInfo("zf_xiaoni", "female", "adult", 242, 1.7, 0.0, "woman; its tones are often garbled"),
+    KokoroVoiceInfo("zm_yunjian", "male", "adult", 126, 4.4, 2.0, "man"),
+    KokoroVoiceInfo("zm_yunyang", "male", "adult", 128, 6.9, 1.8, "man"),
+    KokoroVoiceInfo("zm_yunxi", "male", "adult", 175, 4.5, 2.2, "young man, a light voice"),
+    KokoroVoiceInfo("zm_yunxia", "male", "child", 300, 4.0, 2.2, "boy: Kokoro labels it male, its pitch is a child's"),
+    KokoroVoiceInfo("zf_xiaobei", "female", "adult", 253, 3.9, 1.9, "woman"),
+    KokoroVoiceInfo("zf_xiaoxiao", "female", "adult", 247, -0.4, 1.8, "woman"),
+    KokoroVoiceInfo("zf_xiaoyi", "female", "adult", 304, 2.3, 2.2, "woman, a high voice"),
+    KokoroVoiceInfo("zf_xiaoni", "female", "adult", 242, 1.7, 2.2, "woman; the least clear (4 % syllable error)"),
 )
 
 _MAX_SYLLABLES = 40  # per model call: about 200 phonemes, well under the 510 a call takes

@@ -234,9 +234,10 @@ def with_output(model: bytes, name: str) -> bytes:
 class KokoroEngine:
     """One onnxruntime session of the model with its durations exposed, loaded once per process.
 
-    Session options (measured on 2 cores, see docs/voices.md): intra-op
-    threads up to 2, sequential execution, no spinning of idle threads (a
-    spinning thread steals the core the renderer or the other voice needs).
+    Session options, chosen by measurement on the shared 2-core machine (see
+    docs/voices.md): one intra-op thread (25-35 % faster than two, which wait
+    on each other when other work has the second core, and it leaves that core
+    to the renderer), sequential execution, no spinning of idle threads.
     Call :meth:`run` with :data:`ENGINE_LOCK` held.
     """
 
@@ -251,7 +252,7 @@ class KokoroEngine:
             raise VoiceError(f"the Kokoro model {str(model)!r} is damaged ({exc}); delete it and run: "
                              "imagetalk setup") from None
         options = ort.SessionOptions()
-        options.intra_op_num_threads = max(1, min(2, os.cpu_count() or 1))
+        options.intra_op_num_threads = 1
         options.inter_op_num_threads = 1
         options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         options.add_session_config_entry("session.intra_op.allow_spinning", "0")
