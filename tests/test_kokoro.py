@@ -20,9 +20,10 @@ import pytest
 from voice_metrics import median_pitch_hz, rms_db
 
 from imagetalk.speech import get_voice, join_speech, speak_clauses, toned_syllables
-from imagetalk.speech.kokoro import syllable_phonemes
+from imagetalk.speech.kokoro import clause_end_symbol, soft_limit, syllable_phonemes, voiced_bounds
 from imagetalk.speech.kokoro_model import with_output
 from imagetalk.text.syllables import to_items
+from imagetalk.types import Pause
 
 FACE = resources.files("imagetalk").joinpath("data", "faces", "demo_face.png")
 TEXT = "你好，我是孫中山。"  # 7 syllables and a comma's pause between 好 and 我
@@ -158,3 +159,25 @@ def test_rate_clauses_and_streaming_agree():
     assert join_speech(pieces).spans_s == whole.spans_s
     fast = voice.speak(items, rate=1.6)
     assert fast.duration_s < whole.duration_s * 0.85
+
+
+def test_soft_limit_bends_only_the_peaks_and_never_reaches_full_scale():
+    audio = np.linspace(-3.0, 3.0, 6001, dtype=np.float32)
+    limited = soft_limit(audio)
+    quiet = np.abs(audio) <= 0.8
+    assert np.array_equal(limited[quiet], audio[quiet]) and np.abs(limited).max() < 0.99
+    assert np.all(np.diff(limited) >= 0)  # the order of samples' values is kept: no fold-over
+
+
+def test_voiced_bounds_cut_the_pads_silence_at_the_sound():
+    rate = 24000
+    tone = 0.3 * np.sin(np.arange(rate // 2) * 2 * np.pi * 200 / rate)
+    audio = np.concatenate([np.zeros(rate // 2), tone, np.zeros(rate)]).astype(np.float32)
+    # Predicted onsets a little after the sound's start, and the last syllable's inside the tone.
+    start, end = voiced_bounds(audio, rate // 2 + 600, rate // 2 + 6000)
+    assert abs(start - rate // 2) <= 240 and rate - 240 <= end <= rate + 600
+
+
+def test_a_clause_ends_with_its_own_punctuation():
+    assert [clause_end_symbol(Pause(p, 0.3)) for p in "，。？！"] == [",", ".", "?", "!"]
+    assert clause_end_symbol(None) == "." and clause_end_symbol(Pause("\n", 0.5)) == "."
