@@ -336,7 +336,7 @@ class KokoroVoice:
             audio, durations = KokoroEngine.get(ensure_kokoro_model).run(ids, style, rate)
         if len(durations) != len(ids) + 2 or len(audio) != FRAME * int(durations.sum()):
             raise VoiceError(f"the Kokoro model gave {len(audio)} samples for {int(durations.sum())} frames of "
-                             f"{len(durations)} tokens; use --voice neural")
+                             f"{len(durations)} tokens; delete {str(kokoro_model_path())!r} and run: imagetalk setup")
         edges = np.concatenate([[0], np.cumsum(durations)]) * FRAME  # token t (after the pad) starts at edges[t + 1]
         owner_arr = np.array(owner)
         n = len(syllables)
