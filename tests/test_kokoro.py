@@ -181,3 +181,29 @@ def test_voiced_bounds_cut_the_pads_silence_at_the_sound():
 def test_a_clause_ends_with_its_own_punctuation():
     assert [clause_end_symbol(Pause(p, 0.3)) for p in "，。？！"] == [",", ".", "?", "!"]
     assert clause_end_symbol(None) == "." and clause_end_symbol(Pause("\n", 0.5)) == "."
+
+
+def _audio_rate(path: Path) -> int:
+    with av.open(str(path)) as container:
+        return container.streams.audio[0].rate
+
+
+def test_a_mask_file_remembers_the_voice_chosen_for_its_face(tmp_path):
+    mask = tmp_path / "face.mask.json"
+    done = _imagetalk("fit", str(FACE), "-o", str(mask), "--voice", "espeak")
+    assert done.returncode == 0, done.stderr
+    assert json.loads(mask.read_text(encoding="utf-8"))["voice"] == "espeak"
+    remembered, told = tmp_path / "remembered.mp4", tmp_path / "told.mp4"
+    for out, extra in ((remembered, ()), (told, ("--voice", "neural"))):
+        done = _imagetalk("say", str(FACE), "你好", "--mask", str(mask), "-o", str(out), "--size", "96", *extra)
+        assert done.returncode == 0, done.stderr
+    assert _audio_rate(remembered) == 22050 and _audio_rate(told) == 24000  # espeak's rate, then the neural's
+    raw = json.loads(mask.read_text(encoding="utf-8"))
+    mask.write_text(json.dumps({**raw, "voice": "robot"}), encoding="utf-8")
+    done = _imagetalk("say", str(FACE), "你好", "--mask", str(mask), "-o", str(tmp_path / "x.mp4"))
+    assert done.returncode == 2 and done.stderr.count("\n") == 1 and "unknown voice 'robot'" in done.stderr
+    mask.write_text(json.dumps({**raw, "voice": "x" * 5000}), encoding="utf-8")
+    done = _imagetalk("say", str(FACE), "你好", "--mask", str(mask), "-o", str(tmp_path / "x.mp4"))
+    assert done.returncode == 6 and len(done.stderr) < 300 and "field 'voice'" in done.stderr
+    done = _imagetalk("fit", str(FACE), "-o", str(tmp_path / "y.json"), "--voice", "robot")
+    assert done.returncode == 2 and not (tmp_path / "y.json").exists()

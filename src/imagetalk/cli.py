@@ -151,6 +151,7 @@ def _add_say(commands) -> None:
                      "without the voice (the video is silent); no TEXT needed")
     _face_arguments(say)
     _output_arguments(say)
+    say.set_defaults(voice=None)  # not given: the mask file's voice if it names one, else the default
     demo = commands.add_parser("demo", help="a bundled face says a sentence, written to demo.mp4",
                                description="Run 'say' on the bundled public-domain face.")
     demo.add_argument("text", nargs="?", default=DEMO_TEXT, help="what the demo face says")
@@ -212,6 +213,8 @@ def _add_fit(commands) -> None:
     fit.add_argument("image", metavar="IMAGE")
     fit.add_argument("-o", "--output", required=True, metavar="MASK.json")
     fit.add_argument("--preview", metavar="PNG", help="also draw the fitted mesh over the image")
+    fit.add_argument("--voice", metavar="NAME", help="remember this voice in the mask file: 'say --mask' speaks "
+                     "with it unless given --voice (see 'imagetalk voices')")
     _face_arguments(fit)
 
 
@@ -241,11 +244,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _points(text: str | None):
-    if text is None:
-        return None
-    from imagetalk import pipeline
+    from imagetalk import pipeline  # already loaded by every caller
 
-    return pipeline.parse_points(text)
+    return None if text is None else pipeline.parse_points(text)
 
 
 def _read_text(args: argparse.Namespace) -> str:
@@ -267,7 +268,7 @@ def _read_text(args: argparse.Namespace) -> str:
 
 def _settings(args: argparse.Namespace) -> Settings:
     """The settings the options name; each range is checked where it is declared."""
-    return Settings(fps=args.fps, size=args.size, voice=args.voice, rate=args.rate,
+    return Settings(fps=args.fps, size=args.size, voice=args.voice or Settings().voice, rate=args.rate,
                     timing=TimingRules(coarticulation=args.coarticulation),
                     life=LifeSettings(blink=not args.no_blink, head=args.head, jitter_px=args.jitter,
                                       gaze=args.gaze, look=parse_look(args.look),
@@ -316,6 +317,8 @@ def _run_say(args: argparse.Namespace, image_path: str, text: str | None, face_a
                                  face_args.face)
     else:
         face = pipeline.fit_face(pipeline.read_face(image_path)[0], image_path)
+    if args.voice is None and face.mask.voice:  # the voice chosen for this face with 'fit --voice'
+        settings = dataclasses.replace(settings, voice=face.mask.voice)
     if timeline is not None:
         video = pipeline.replay(face, timeline, settings, pool)
     else:
@@ -342,8 +345,7 @@ def _run_pool(args: argparse.Namespace) -> int:
     bar = tqdm(unit="syllable", desc="recording", disable=not sys.stderr.isatty())
 
     def progress(done: int, total: int, _syllable: str) -> None:
-        bar.total = total
-        bar.n = done
+        bar.total, bar.n = total, done
         bar.refresh()
 
     report = pipeline.record_pool(args.folder, args.voice, progress=progress, overwrite=args.overwrite)
@@ -368,10 +370,8 @@ def _run_pinyin(args: argparse.Namespace) -> int:
     from imagetalk import pipeline
 
     text = _read_text(args)
-    if args.json:
-        print(json.dumps(pipeline.items_json(text, args.script), ensure_ascii=False, indent=1))
-    else:
-        print(pipeline.reading_line(text, args.script))
+    print(json.dumps(pipeline.items_json(text, args.script), ensure_ascii=False, indent=1) if args.json
+          else pipeline.reading_line(text, args.script))
     return 0
 
 
@@ -416,6 +416,8 @@ def _run_fit(args: argparse.Namespace) -> int:
     _check_output(args.output, args.image)
     pixels, name = pipeline.read_face(args.image, args.frame_time)
     face = pipeline.fit_face(pixels, name, args.mask, args.box, _points(args.points), args.face)
+    if args.voice:  # checked as --voice is
+        face = dataclasses.replace(face, mask=dataclasses.replace(face.mask, voice=Settings(voice=args.voice).voice))
     pipeline.save_mask(face, args.output)
     if args.preview:
         _check_output(args.preview, args.image)

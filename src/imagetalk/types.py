@@ -390,6 +390,9 @@ class FittedMask:
         Each vertex's depth in pixels, larger farther, from the face's own landmarks
         (:func:`imagetalk.face.fit.fit_to_landmarks`); None for the generic head shape
         (:func:`imagetalk.face.geometry.depth_px`).
+    voice : str
+        The voice chosen for this face (``imagetalk fit --voice``), which ``say --mask`` speaks with
+        unless told another; ``""`` for none. Nothing guesses it from the face.
     """
 
     vertices_px: np.ndarray
@@ -401,6 +404,7 @@ class FittedMask:
     source: str = "landmarks"
     irises: tuple[Iris | None, ...] = ()
     depth_px: np.ndarray | None = None
+    voice: str = ""
 
 
 @dataclass(frozen=True, eq=False)

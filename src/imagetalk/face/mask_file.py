@@ -53,6 +53,8 @@ def save_fitted_mask(fitted: FittedMask, path: str | os.PathLike[str]) -> None:
                              for iris in fitted.irises]
     if fitted.depth_px is not None:
         payload["depth"] = np.asarray(fitted.depth_px, dtype=np.float64).tolist()
+    if fitted.voice:
+        payload["voice"] = fitted.voice
     with atomic_path(path) as temp:
         temp.write_text(json.dumps(payload, indent=None, allow_nan=False) + "\n", encoding="utf-8")
 
@@ -137,10 +139,14 @@ def load_fitted_mask(path: str | os.PathLike[str], mask: TalkMask, image_size: t
     vertices = _clamp_face(vertices, face, (width, height), f"mask file {name!r}")
     scale = (width / saved_width, height / saved_height)
     irises = _irises(raw.get("irises"), scale, name, again)
+    voice = raw.get("voice", "")
+    if len(voice) > 100:  # the name is checked where it is used; a page of text is no voice's name
+        raise MaskFileError(f"mask file {name!r} has a field 'voice' of {len(voice)} characters, not a voice's name; "
+                            "use a name 'imagetalk voices' lists")
     return FittedMask(vertices_px=vertices, triangles=mask.triangles, image_size_px=(width, height),
                       base_norm=(base[0], base[1]), size_norm=(size[0], size[1]), angle_rad=angle,
                       source="file", irises=irises, depth_px=_depth(raw.get("depth"), len(vertices), scale[1],
-                                                                    name, again))
+                                                                    name, again), voice=voice)
 
 
 def _depth(raw: object, count: int, scale: float, name: str, again: str) -> np.ndarray | None:
