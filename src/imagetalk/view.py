@@ -18,33 +18,30 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from imagetalk.animate.emotion import emotion_weights
-from imagetalk.animate.head import HeadShape, eye_direction, head_pose, head_shape, move_head
+from imagetalk.animate.head import (
+    HeadShape,
+    back_depth,
+    eye_direction,
+    head_pose,
+    head_shape,
+    move_head,
+    order_depth,
+)
 from imagetalk.animate.life import blink_weight, perturb
 from imagetalk.animate.pose import blend_offsets, mouth_weights, tongue_at
 from imagetalk.animate.visemes import SHAPES
-from imagetalk.errors import TimelineFileError
 from imagetalk.face.articulation import jaw_offsets
 from imagetalk.face.mask import depth_px, expression_to_image, load_expressions, load_talk_mask
-from imagetalk.settings import FRAMINGS
+from imagetalk.framing import FRAMINGS, default_framing, frame_box, framed, framing_of, output_size
 from imagetalk.types import GAZE_MAX_DEG, IRIS_TRAVEL, ExpressionPool, Face, FaceLandmarks, TalkMask, Timeline
 
 if TYPE_CHECKING:
     from imagetalk.render.face import FaceRenderer
 
-__all__ = ["FaceView", "Poser", "pose_at", "output_size", "draw_mask_overlay", "FRAMINGS", "frame_box",
+__all__ = ["FaceView", "Poser", "pose_at", "depth_at", "output_size", "draw_mask_overlay", "FRAMINGS", "frame_box",
            "default_framing", "framed", "framing_of", "save_faces_preview", "mouth_parameters",
            "eye_parameters"]
 
-_MAX_DEFAULT_SIDE = 1920
-#: Each crop in face heights (the fitted face oval's box): (height, width / height, top above the oval's top).
-#: ``face`` is a square 1.8 face heights tall whose centre lies 0.6 face heights below the oval's top (about
-#: the nose), so it shows the head with 0.3 above and 0.5 of neck below; ``bust`` is 4:5, 3.2 face heights
-#: tall, starting 0.35 above the head, so the face sits in its upper third and the shoulders show.
-_CROPS = {"face": (1.8, 1.0, 0.3), "bust": (3.2, 0.8, 0.35)}
-#: With a face box smaller than this share of the image's height, the video is framed as a bust by default.
-#: The box runs from the brows to the chin, so a head-and-shoulders picture (the astronaut: 0.21) is framed
-#: already and stays whole; a half-length portrait (about 0.12) or a full-length one (0.05) is cropped.
-BUST_BELOW = 1 / 6
 #: Mouth shapes that close the lips: emotions may not part the lips while these are shown.
 _LIP_CLOSING = frozenset({"closed", "lip_teeth"})
 _MOUTH_SHAPES = frozenset(SHAPES)
@@ -253,82 +250,16 @@ def pose_at(poser: Poser, timeline: Timeline, time_s: float) -> np.ndarray:
     return vertices
 
 
-def _face_box(face: Face) -> tuple[float, float, float, float]:
-    """``(left, top, right, bottom)`` of the fitted face oval in image pixels (the neutral face)."""
-    oval = face.mask.vertices_px[list(load_talk_mask().groups["face_oval"])]
-    (left, top), (right, bottom) = oval.min(axis=0), oval.max(axis=0)
-    return float(left), float(top), float(right), float(bottom)
+def depth_at(poser: Poser, timeline: Timeline, time_s: float) -> np.ndarray:
+    """Every mask vertex's depth at ``time_s`` (pixels, larger is farther): the order the renderer draws in.
 
-
-def default_framing(face: Face) -> str:
-    """``"bust"`` when the face box is under :data:`BUST_BELOW` (a sixth) of the image's height (a full-length
-    or half-length portrait), else ``"full"`` (a head shot is framed already)."""
-    _left, top, _right, bottom = _face_box(face)
-    return "bust" if bottom - top < BUST_BELOW * face.image.shape[0] else "full"
-
-
-def frame_box(face: Face, framing: str | None = None) -> tuple[int, int, int, int]:
-    """The steady crop of ``framing`` (:data:`FRAMINGS`; :func:`default_framing` if ``None``) in image pixels.
-
-    Computed once from the neutral mask, never from a pose, so the crop does not follow the head.
-    Returns the half-open ``(x0, y0, x1, y1)``: moved inside the image, cut to it where it is larger
-    (the aspect then gives way), with even width and height.
+    The head's turn at ``time_s`` (:func:`~imagetalk.animate.head.order_depth`) of the *neutral* vertices:
+    the expressions move a vertex a few pixels across the picture, which changes its depth after a turn
+    of at most :data:`~imagetalk.animate.head.HEAD_LIMIT_DEG` by a fraction of that, far less than the
+    depth between the nose's side and the cheek it may cover. So the order costs one turn, no pose.
     """
-    framing = framing or default_framing(face)
-    height, width = face.image.shape[:2]
-    if framing == "full":
-        return 0, 0, width, height
-    tall, aspect, above = _CROPS[framing]
-    left, top, right, bottom = _face_box(face)
-    face_h = bottom - top
-    crop_w, crop_h = min(width, tall * aspect * face_h), min(height, tall * face_h)
-    x0 = min(max((left + right - crop_w) / 2, 0.0), width - crop_w)
-    y0 = min(max(top - above * face_h, 0.0), height - crop_h)
-    x0, y0 = round(x0), round(y0)
-    crop_w = max(2, min(round(crop_w), width - x0) // 2 * 2)
-    crop_h = max(2, min(round(crop_h), height - y0) // 2 * 2)
-    return x0, y0, x0 + crop_w, y0 + crop_h
-
-
-def framing_of(face: Face, crop_px: tuple[int, int, int, int]) -> str:
-    """The name of the framing whose crop is ``crop_px`` (``"crop"`` for one made by hand).
-
-    A crop that is the whole image is ``"full"``, even where a tighter framing, cut to a small image, is the
-    whole image too.
-    """
-    names = sorted(FRAMINGS, key=lambda name: name != "full")
-    return next((name for name in names if frame_box(face, name) == tuple(crop_px)), "crop")
-
-
-def framed(face: Face, timeline: Timeline, framing: str | None) -> Timeline:
-    """``timeline`` with its crop: that of ``framing`` if given, else its own, else the default rule's.
-
-    Raises
-    ------
-    TimelineFileError
-        If the timeline's own crop does not lie inside this face's image (it was made for another picture).
-    """
-    if framing is not None or timeline.crop_px is None:
-        return dataclasses.replace(timeline, crop_px=frame_box(face, framing))
-    x0, y0, x1, y1 = timeline.crop_px
-    height, width = face.image.shape[:2]
-    if not (0 <= x0 < x1 <= width and 0 <= y0 < y1 <= height):
-        raise TimelineFileError(f"the timeline's crop {x0},{y0},{x1},{y1} does not lie inside this {width}x{height} "
-                                "image; give --frame face, bust or full to frame it anew")
-    return timeline
-
-
-def output_size(face: Face, size: int | None = None, crop_px: tuple[int, int, int, int] | None = None
-                ) -> tuple[int, int]:
-    """``(width, height)`` of the frames of ``crop_px`` (the whole image if ``None``): the long side ``size``
-    (the crop's own, at most 1920, if ``None``), even."""
-    height, width = face.image.shape[:2]
-    if crop_px is not None:
-        width, height = crop_px[2] - crop_px[0], crop_px[3] - crop_px[1]
-    long_side = max(width, height)
-    target = size or min(long_side, _MAX_DEFAULT_SIDE)
-    scale = target / long_side if target != long_side else 1.0
-    return max(2, round(width * scale / 2) * 2), max(2, round(height * scale / 2) * 2)
+    yaw, pitch, *_rest = head_pose(timeline.head, time_s)
+    return order_depth(poser.face.mask.vertices_px, poser.head, yaw, pitch)
 
 
 @dataclass(frozen=True, eq=False)
@@ -402,19 +333,43 @@ class FaceView:
         each key frame held (``pool.gaze``, by its weight), within :data:`imagetalk.types.GAZE_MAX_DEG`."""
         return _eyes(self.poser, timeline, time_s)
 
+    def depth(self, timeline: Timeline, time_s: float) -> np.ndarray:
+        """Every mask vertex's depth at ``time_s`` (``(V,)`` pixels, larger is farther), see :func:`depth_at`."""
+        return depth_at(self.poser, timeline, time_s)
+
+    def head_turn(self, timeline: Timeline, time_s: float) -> tuple[float, float]:
+        """The head's yaw and pitch at ``time_s``, degrees: what turns the depth (:meth:`depth`)."""
+        yaw, pitch, *_rest = head_pose(timeline.head, time_s)
+        return yaw, pitch
+
+    def depth_parameters(self) -> dict:
+        """What the web page's depth test needs to turn the face's depth as :meth:`depth` does, in numbers.
+
+        ``depth`` and ``weight`` per vertex (:class:`~imagetalk.animate.head.HeadShape`), ``pivot``
+        ``[x, y, z]`` and ``back`` (where the guard ring lies, :func:`~imagetalk.animate.head.back_depth`),
+        pixels; the page turns the neutral vertices by each frame's :meth:`head_turn`.
+        """
+        shape = self.poser.head
+        return {"depth": np.round(shape.depth_px, 3).tolist(), "weight": np.round(shape.weight, 4).tolist(),
+                "pivot": [round(float(v), 3) for v in shape.pivot_px],
+                "back": round(back_depth(self.face.mask.vertices_px, shape) if shape.back_px is None
+                              else shape.back_px, 3)}
+
     def render(self, vertices_px: np.ndarray, tongue_forward: float = 0.0,
-               gaze_deg: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+               gaze_deg: tuple[float, float] = (0.0, 0.0), depth_px: np.ndarray | None = None) -> np.ndarray:
         """The face drawn with its mask at ``vertices_px``: an ``(H, W, 3)`` uint8 RGB frame of :attr:`size_px`.
 
         ``tongue_forward`` (0 to 1) raises the tongue's tip behind the upper teeth, see :meth:`tongue`;
-        ``gaze_deg`` turns the eyes, see :meth:`gaze`.
+        ``gaze_deg`` turns the eyes, see :meth:`gaze`; ``depth_px`` (:meth:`depth`) draws the nearer
+        triangle where two overlap (none: in the mask's order).
         """
-        return self.renderer.render(vertices_px, tongue_forward=tongue_forward, gaze_deg=gaze_deg)
+        return self.renderer.render(vertices_px, tongue_forward=tongue_forward, gaze_deg=gaze_deg, depth_px=depth_px)
 
     def frame(self, timeline: Timeline, time_s: float) -> np.ndarray:
-        """``render(pose(timeline, time_s), tongue(timeline, time_s), gaze(timeline, time_s))``."""
+        """``render(pose(t), tongue(t), gaze(t), depth(t))`` of ``timeline`` at ``t = time_s``."""
         return self.renderer.render(pose_at(self.poser, timeline, time_s), tongue_forward=tongue_at(timeline, time_s),
-                                    gaze_deg=_eyes(self.poser, timeline, time_s))
+                                    gaze_deg=_eyes(self.poser, timeline, time_s),
+                                    depth_px=depth_at(self.poser, timeline, time_s))
 
     def lip_gap_px(self, vertices_px: np.ndarray) -> float:
         """The widest gap between the inner lips, in source pixels (0 when they meet)."""

@@ -17,8 +17,8 @@ from imagetalk.animate.gaze import follow_turn_deg, gaze_at
 from imagetalk.types import GazeKey, HeadKey, TimedSyllable, Timeline
 
 __all__ = ["HEAD_SAMPLE_HZ", "HEAD_LIMIT_DEG", "head_curve", "head_at", "head_pose", "old_head_degrees", "HeadShape",
-           "head_shape", "turn_in_depth", "PIVOT_BEHIND", "SAFE_TURN_DEG", "move_head", "head_turn_deg",
-           "eye_direction", "follow_gaze", "Nod", "speech_nods", "add_nods"]
+           "head_shape", "turn_in_depth", "back_depth", "order_depth", "PIVOT_BEHIND", "SAFE_TURN_DEG", "move_head",
+           "head_turn_deg", "eye_direction", "follow_gaze", "Nod", "speech_nods", "add_nods"]
 
 HEAD_SAMPLE_HZ = 20.0
 #: How far the head turns at strength 1 (degrees of yaw, pitch and roll, before the speaking boost).
@@ -117,12 +117,16 @@ class HeadShape:
         ``x, y, z`` the head turns about: :data:`PIVOT_BEHIND` face widths behind the nose tip.
     centre_px : (2,) float array
         The face's centre, which a roll turns about.
+    back_px : float or None
+        Where the guard ring lies in the depth order, behind the whole face (:func:`back_depth` of the
+        neutral face, set by :func:`head_shape`); None: :func:`order_depth` finds it from the vertices it turns.
     """
 
     depth_px: np.ndarray
     weight: np.ndarray
     pivot_px: np.ndarray
     centre_px: np.ndarray
+    back_px: float | None = None
 
 
 def head_shape(vertices_px: np.ndarray, depth_px: np.ndarray, moving: np.ndarray, nose_tip: int,
@@ -141,7 +145,7 @@ def head_shape(vertices_px: np.ndarray, depth_px: np.ndarray, moving: np.ndarray
     if triangles is not None:
         depth = _unfold_depth([vertices_px, *poses], shape, np.asarray(triangles))
         shape = HeadShape(depth, weight, pivot, shape.centre_px)
-    return shape
+    return dataclasses.replace(shape, back_px=back_depth(vertices_px, shape))
 
 
 def _areas(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -204,6 +208,34 @@ def turn_in_depth(vertices: np.ndarray, shape: HeadShape, yaw_deg: float, pitch_
     weight = shape.weight[:, None]
     return vertices + weight * (turned - vertices), shape.depth_px + shape.weight * (z + shape.pivot_px[2]
                                                                                      - shape.depth_px)
+
+
+def back_depth(vertices: np.ndarray, shape: HeadShape) -> float:
+    """A depth behind every face vertex under any turn (pixels): the pivot's depth plus the face's farthest
+    vertex's distance from the pivot in 3D (a turn about the pivot keeps that distance)."""
+    face = shape.weight > 0
+    if not face.any():
+        return float(shape.pivot_px[2])
+    offsets = np.column_stack([vertices[face] - shape.pivot_px[:2], shape.depth_px[face] - shape.pivot_px[2]])
+    return float(shape.pivot_px[2] + np.sqrt((offsets**2).sum(axis=1)).max())
+
+
+def order_depth(vertices: np.ndarray, shape: HeadShape, yaw_deg: float, pitch_deg: float) -> np.ndarray:
+    """Each vertex's depth after a turn (pixels, larger is farther), for drawing the nearer surface on top.
+
+    :func:`turn_in_depth`'s depth on the face (computed alone: this runs every frame). The fixed guard
+    ring (weight 0) stands for the hair and the background around the head, so it lies at
+    ``shape.back_px`` (:func:`back_depth` of ``vertices`` if None), behind the whole face, not level with
+    the nose tip (its depth 0); fractional weights go between the two. The web page's vertex shader
+    (``gl.js``) computes the same.
+    """
+    back = back_depth(vertices, shape) if shape.back_px is None else shape.back_px
+    yaw, pitch = math.radians(yaw_deg), math.radians(pitch_deg)
+    pivot = shape.pivot_px
+    z = (vertices[:, 0] - pivot[0]) * math.sin(yaw) + (shape.depth_px - pivot[2]) * math.cos(yaw)
+    z = (vertices[:, 1] - pivot[1]) * math.sin(pitch) + z * math.cos(pitch)
+    turned = shape.depth_px + shape.weight * (z + pivot[2] - shape.depth_px)
+    return turned + (1.0 - shape.weight) * (back - turned)
 
 
 def move_head(vertices: np.ndarray, shape: HeadShape, pose: Sequence[float]) -> np.ndarray:

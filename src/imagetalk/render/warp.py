@@ -29,9 +29,12 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from imagetalk.render.raster import _fill_box, _raster_ids
+from imagetalk.render.raster import _depth_keys, _fill_box, _raster_ids
 
 __all__ = ["MeshWarper", "warm_up"]
+
+#: Moved triangles of a picture shrunk more than this many times (per side) sample a copy shrunk by area.
+_PREFILTER_ABOVE = 1.25
 
 
 def warm_up() -> None:
@@ -47,6 +50,7 @@ def warm_up() -> None:
     tgt = src.copy()
     tgt[3] = (6.0, 6.0)
     w.warp(tgt)
+    w.warp(tgt, depth=np.zeros(len(src)))
     w.triangle_ids(tgt)
 
 
@@ -123,6 +127,9 @@ class MeshWarper:
         if self._tris.size and (self._tris.min() < 0 or self._tris.max() >= len(self._source)):
             raise ValueError("triangle index out of range")
         self._tol = float(static_tol_px)
+        # Each triangle's winding at rest (+1 or -1; 0 if flat): a triangle whose winding flips has folded.
+        a, b, c = (self._source[self._tris[:, k]] for k in range(3))
+        self._winding = np.sign((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
 
         x0, y0, x1, y1 = _check_crop(crop_px, self._src_w, self._src_h)
         if output_size is None:
@@ -142,8 +149,17 @@ class MeshWarper:
             interp = cv2.INTER_AREA if shrink else cv2.INTER_LINEAR
             self._base = cv2.resize(region, (self._out_w, self._out_h), interpolation=interp)
         else:
+            sx = sy = 1.0
             self.neutral_target_px = self._source.copy()
             self._base = self._src_img
+        # What moved triangles sample. A bilinear sample of a picture shrunk much more than 1.25 times skips
+        # pixels: thin lines break into dots and hair shimmers as the head turns, and the moved face looks
+        # sharper than the still one around it. So they sample a copy shrunk by area to the frame's own scale,
+        # the same filter as the still pixels' base.
+        self._sample_img, self._sample_source = self._src_img, self._source
+        if self._scaled and min(sx, sy) < 1.0 / _PREFILTER_ABOVE:
+            self._sample_img = cv2.resize(self._src_img, None, fx=sx, fy=sy, interpolation=cv2.INTER_AREA)
+            self._sample_source = (self._source + 0.5) * np.array([sx, sy]) - 0.5
         self.neutral_target_px.setflags(write=False)
 
         # Flat buffers sized for the whole frame; each frame takes a contiguous
@@ -153,6 +169,7 @@ class MeshWarper:
         self._map2_buf = np.empty(n, np.uint16)
         self._mask_buf = np.empty(n, np.uint8)
         self._tmp_buf = np.empty(n * 3, np.uint8)
+        self._key_buf = np.empty(len(self._tris), np.float64)
         self.last_box: tuple[int, int, int, int] | None = None
         self._last_out: np.ndarray | None = None
 
@@ -198,10 +215,27 @@ class MeshWarper:
             return moved_t, None
         return moved_t.astype(np.int64), (x0, y0, x1, y1)
 
+    def _far_to_near(self, moved_t: np.ndarray, tgt: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        """``moved_t`` in the painter's order: folded triangles first, then far to near by mean depth.
+
+        A folded triangle (turned clockwise at ``tgt``) shows the surface's back, which the front that
+        folded over it hides: drawn first, it shows only where nothing else covers its pixels.
+        """
+        z = np.ascontiguousarray(depth, np.float64).reshape(-1)
+        if z.shape != (len(self._source),):
+            raise ValueError(f"depth has {z.size} values, mesh has {len(self._source)} vertices")
+        # Farthest first by the sum of the corners' depths (it orders as the mean does), the folded before
+        # all (flat at rest or now counts as not folded); a stable sort keeps the mesh's order between ties.
+        keys = self._key_buf[: len(moved_t)]
+        _depth_keys(tgt, self._tris, moved_t, self._winding, z, keys)
+        order = np.argsort(keys, kind="stable")
+        return np.ascontiguousarray(moved_t[order])
+
     # ----------------------------------------------------------------- API
 
     def warp(
-        self, target_px: np.ndarray, out: np.ndarray | None = None, incremental: bool = False
+        self, target_px: np.ndarray, out: np.ndarray | None = None, incremental: bool = False,
+        depth: np.ndarray | None = None,
     ) -> np.ndarray:
         """Render the image with the mesh vertices at ``target_px``.
 
@@ -216,6 +250,12 @@ class MeshWarper:
             previous frame, changed by the caller at most inside the previous
             :attr:`last_box`. Then only the previous and the new box are
             rewritten instead of the whole frame (saves a full-frame copy).
+        depth : (V,) float array, optional
+            Each vertex's depth, larger is farther. The moved triangles are then
+            drawn far to near (by their corners' mean depth), so where two
+            overlap the nearer one shows. Where none overlap this changes no
+            pixel: the fill rule gives each pixel centre to exactly one
+            triangle, whatever the order. None: the mesh's own order.
 
         Returns
         -------
@@ -225,6 +265,8 @@ class MeshWarper:
         """
         tgt = self._check_target(target_px)
         moved_t, box = self._dirty(tgt)
+        if depth is not None and box is not None:
+            moved_t = self._far_to_near(moved_t, tgt, depth)
         shape = (self._out_h, self._out_w, 3)
 
         if out is None:
@@ -251,9 +293,9 @@ class MeshWarper:
         map2 = self._map2_buf[: bh * bw].reshape(bh, bw)
         mask = self._mask_buf[: bh * bw].reshape(bh, bw)
         tmp = self._tmp_buf[: bh * bw * 3].reshape(bh, bw, 3)
-        _fill_box(tgt, self._source, self._tris, moved_t, x0, y0, x1, y1, not self._scaled, map1, map2, mask)
+        _fill_box(tgt, self._sample_source, self._tris, moved_t, x0, y0, x1, y1, not self._scaled, map1, map2, mask)
         cv2.remap(
-            self._src_img,
+            self._sample_img,
             map1.view(np.int16).reshape(bh, bw, 2),
             map2,
             cv2.INTER_LINEAR,

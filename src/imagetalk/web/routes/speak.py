@@ -31,7 +31,7 @@ from imagetalk.web.sessions import Prepared, Session, Utterance
 from imagetalk.web.state import AppState, SessionDep, StateDep, WebError
 from imagetalk.web.streaming import StreamedUtterance
 
-__all__ = ["router"]
+__all__ = ["router", "streamed_answer"]
 
 router = APIRouter(prefix="/api/s/{session_id}")
 
@@ -139,6 +139,15 @@ def speak(session: SessionDep, state: StateDep, request: SpeakRequest):
     else:
         # Errors before the first part are ordinary JSON errors with a 4xx status.
         utterance, first = _begin(state, session, request, settings, started)
+    return streamed_answer(session, utterance, first, settings)
+
+
+def streamed_answer(session: Session, utterance: StreamedUtterance, first: dict[str, Any],
+                    settings: pipeline.Settings) -> StreamingResponse:
+    """The NDJSON answer of an utterance whose first message is ``first``; kept for the MP4 once complete.
+
+    Errors after the first part are told in the stream (the status has gone out), as one line.
+    """
     key = secrets.token_urlsafe(8)
 
     def lines() -> Iterator[bytes]:
@@ -160,11 +169,12 @@ def speak(session: SessionDep, state: StateDep, request: SpeakRequest):
 
 
 def _stream(session: Session, view: pipeline.FaceView, speech: Speech, timeline: Timeline, fps: int) -> bytes:
-    # Only the poses (and the tongue and the gaze) are needed: the page draws the frames.
+    # Only the poses (and the tongue, the gaze and the head's turn) are needed: the page draws the frames.
     video = pipeline.Video(session.face, speech, timeline, fps)
     tongue = [view.tongue(timeline, index / fps) for index in range(video.n_frames)]
     gaze = [view.gaze(timeline, index / fps) for index in range(video.n_frames)]
-    return encode_stream(pipeline.offsets(video, view), fps, tongue=tongue, gaze=gaze)
+    head = [view.head_turn(timeline, index / fps) for index in range(video.n_frames)]
+    return encode_stream(pipeline.offsets(video, view), fps, tongue=tongue, gaze=gaze, head=head)
 
 
 @router.post("/idle")
