@@ -257,3 +257,24 @@ def test_without_the_recogniser_no_transcript_is_one_line_naming_the_extra(tmp_p
     with pytest.raises(RecordingError, match=r"pip install 'imagetalk\[listen\]'") as error:
         recorded.recorded_speech(_write_wav(tmp_path / "ours.wav", spoken.audio, spoken.sample_rate), None)
     assert "\n" not in str(error.value)
+
+
+def test_a_video_s_sound_a_replayed_timeline_and_a_slightly_wrong_transcript(tmp_path: Path, spoken) -> None:
+    """The sound of a video is a recording too; --from-timeline draws a saved timeline over it; and a
+    transcript with one word wrong still finds every syllable it names."""
+    first = tmp_path / "first"
+    first.mkdir()
+    done = _say(first, _write_wav(tmp_path / "in.wav", spoken.audio, spoken.sample_rate),
+                text=TEXT.replace("公園", "花園"))
+    assert done.returncode == 0, done.stderr
+    syllables = json.loads((first / "out.json").read_text(encoding="utf-8"))["syllables"]
+    assert len(syllables) == len(_starts(spoken))
+    assert np.median(np.abs(np.array([s["start"] for s in syllables]) - _starts(spoken))) < 0.03
+    video = first / "out.mp4"
+    sound = read_recording(video)
+    assert abs(sound.duration_s - spoken.duration_s) < 0.05
+    again = tmp_path / "again.mp4"
+    done = subprocess.run([_cli(), "say", str(FACE), "--from-timeline", str(first / "out.json"), "--audio",
+                           str(video), "--size", "256", "-o", str(again)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert abs(read_recording(again).duration_s - spoken.duration_s) < 0.1
