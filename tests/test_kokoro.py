@@ -207,3 +207,17 @@ def test_a_mask_file_remembers_the_voice_chosen_for_its_face(tmp_path):
     assert done.returncode == 6 and len(done.stderr) < 300 and "field 'voice'" in done.stderr
     done = _imagetalk("fit", str(FACE), "-o", str(tmp_path / "y.json"), "--voice", "robot")
     assert done.returncode == 2 and not (tmp_path / "y.json").exists()
+
+
+@pytest.mark.parametrize("name", ["neural", "espeak"])
+def test_the_other_voices_speak_at_the_same_loudness(name: str) -> None:
+    """One loudness for every voice: switching from the neural voice or espeak to a Kokoro voice is not louder."""
+    pyloudnorm = pytest.importorskip("pyloudnorm")
+    from imagetalk import pipeline
+
+    sentences = ("今天天氣很好，我們一起去公園散步吧。", "請問火車站怎麼走？", "這家餐廳的牛肉麵非常好吃。")
+    pieces = [pipeline.speak(text, name) for text in sentences]
+    audio = np.concatenate([piece.audio for piece in pieces]).astype(np.float64)
+    loudness = pyloudnorm.Meter(pieces[0].sample_rate).integrated_loudness(audio)
+    assert -17.5 < loudness < -14.5, (name, loudness)
+    assert np.abs(audio).max() < 0.99

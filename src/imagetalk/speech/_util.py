@@ -293,3 +293,36 @@ def resample(audio: np.ndarray, src_rate: int, dst_rate: int) -> np.ndarray:
     n = max(1, int(round(len(audio) * dst_rate / src_rate)))
     x = np.arange(n, dtype=np.float64) * (src_rate / dst_rate)
     return np.interp(x, np.arange(len(audio)), audio).astype(np.float32)
+
+
+#: One loudness for every voice: each voice's output is scaled by a fixed gain that brings its everyday speech
+#: to -16 LUFS (ITU-R BS.1770, measured once with pyloudnorm: ``tools/kokoro_gains.py``), and the rare peaks
+#: above the knee are bent under the ceiling, so nothing clips.
+TARGET_LUFS = -16.0
+_KNEE = 0.8  # samples louder than this are bent smoothly towards ...
+_CEILING = 0.98  # ... this, which none reaches
+
+
+def soft_limit(audio: np.ndarray) -> np.ndarray:
+    """Samples above the knee bent smoothly (tanh) under the ceiling; those below it unchanged.
+
+    Why not scale a clause down to its peak: that makes clauses with one loud
+    plosive quieter than their neighbours, and a fixed gain then no longer
+    gives one loudness. Only the rare peaks above 0.8 are touched.
+    """
+    magnitude = np.abs(audio)
+    over = magnitude > _KNEE
+    if not over.any():
+        return audio
+    room = _CEILING - _KNEE
+    bent = _KNEE + room * np.tanh((magnitude[over] - _KNEE) / room)
+    out = audio.copy()
+    out[over] = np.sign(audio[over]) * bent
+    return out
+
+
+def at_loudness(audio: np.ndarray, gain_db: float) -> np.ndarray:
+    """``audio`` scaled by ``gain_db`` and soft-limited (:func:`soft_limit`): a voice's output at one loudness.
+
+    Pointwise, so a clause made in parts is the same as made whole."""
+    return soft_limit(np.asarray(audio, np.float32) * np.float32(10 ** (gain_db / 20)))

@@ -32,7 +32,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from imagetalk.errors import VoiceError
-from imagetalk.speech._util import Joined, clause_pieces, join_into
+from imagetalk.speech._util import Joined, at_loudness, clause_pieces, join_into
 from imagetalk.speech.espeak_engine import _DEFAULT_VOICE, _LOCK, _Engine
 from imagetalk.speech.espeak_text import _checked, _chunks, _syllable_starts, _voiced_range, _wpm_for_rate
 from imagetalk.types import Item, Pause, Speech, Syllable
@@ -40,6 +40,9 @@ from imagetalk.types import Item, Pause, Speech, Syllable
 __all__ = ["EspeakVoice"]
 
 _log = logging.getLogger(__name__)
+#: Brings espeak's everyday speech from -18.5 to -16 LUFS, one loudness with the other voices
+#: (pyloudnorm over tools/kokoro_gains.py's eight sentences); peaks 0.92 after it.
+ESPEAK_GAIN_DB = 2.5
 
 
 # ----------------------------------------------------------------- the voice
@@ -184,7 +187,7 @@ class EspeakVoice:
                 text[:60],
             )
             starts = starts + lo  # the split covers the voiced part, not the silence
-        audio = audio[lo:hi]
+        audio = at_loudness(audio[lo:hi], ESPEAK_GAIN_DB)
         length = hi - lo
         starts = np.clip(starts - lo, 0, length)
         starts[0] = 0  # the clause's leading silence was cut: its first syllable starts now

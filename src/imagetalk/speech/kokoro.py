@@ -40,12 +40,14 @@ import numpy as np
 
 from imagetalk.errors import TextInputError, VoiceError
 from imagetalk.speech._util import (
+    at_loudness,
     check_items,
     check_rate,
     clauses,
     fade,
     join_speech,
     silence_speech,
+    soft_limit,
     word_pieces,
     words,
 )
@@ -114,8 +116,6 @@ KOKORO_VOICES = (
 )
 
 _MAX_SYLLABLES = 40  # per model call: about 200 phonemes, well under the 510 a call takes
-_KNEE = 0.8  # samples louder than this are bent smoothly towards ...
-_CEILING = 0.98  # ... this, which none reaches
 _GRID_LEAD = FRAME  # samples by which the sound comes before the predicted durations (see _speak_piece)
 _TRIM_DB = -40.0  # trimmed where the voice falls this far below the clause's loudest frame ...
 _HOP = 240  # ... measured in 10 ms frames
@@ -180,24 +180,6 @@ def _styles(name: str) -> np.ndarray:
     if len(raw) != MAX_PHONEMES * 256 * 4:
         raise VoiceError(f"the voice file of {name!r} is damaged ({len(raw)} bytes); reinstall imagetalk")
     return np.frombuffer(raw, "<f4").reshape(MAX_PHONEMES, 256)
-
-
-def soft_limit(audio: np.ndarray) -> np.ndarray:
-    """Samples above the knee bent smoothly (tanh) under the ceiling; those below it unchanged.
-
-    Why not scale a clause down to its peak: that makes clauses with one loud
-    plosive quieter than their neighbours, and a fixed gain then no longer
-    gives one loudness. Only the rare peaks above 0.8 are touched.
-    """
-    magnitude = np.abs(audio)
-    over = magnitude > _KNEE
-    if not over.any():
-        return audio
-    room = _CEILING - _KNEE
-    bent = _KNEE + room * np.tanh((magnitude[over] - _KNEE) / room)
-    out = audio.copy()
-    out[over] = np.sign(audio[over]) * bent
-    return out
 
 
 def _frame_power(audio: np.ndarray) -> np.ndarray:
@@ -349,7 +331,7 @@ class KokoroVoice:
         lo, hi = voiced_bounds(audio, int(starts[0]), int(starts[-1]))
         starts[0], ends[-1] = lo, hi
         piece = fade(audio[lo:hi].copy(), SAMPLE_RATE, 0.002)
-        piece = soft_limit(piece * np.float32(10 ** (self.info.gain_db / 20)))
+        piece = at_loudness(piece, self.info.gain_db)
         spans = tuple((float(s - lo) / SAMPLE_RATE, float(e - lo) / SAMPLE_RATE) for s, e in zip(starts, ends,
                                                                                                   strict=True))
         return Speech(piece, SAMPLE_RATE, tuple(syllables), spans, self.name)
