@@ -173,7 +173,9 @@ def test_a_pause_in_the_recording_is_a_pause_in_the_mouth(tmp_path: Path, spoken
 def test_bad_recordings_and_transcripts_fail_in_one_line_and_leave_no_file(tmp_path: Path, spoken) -> None:
     silent = _write_wav(tmp_path / "silent.wav", np.zeros(16000), 16000)
     good = _write_wav(tmp_path / "good.wav", spoken.audio, spoken.sample_rate)
-    for audio, text, words in ((silent, TEXT, "silent"), (good, "你好。", "does not match")):
+    other = "我不知道他明天會不會來這裡，也許下個月吧。他說這家店的麵很好吃。"  # about as long: only heard words tell
+    for audio, text, words in ((silent, TEXT, "silent"), (good, "你好。", "does not match"),
+                               (good, other, "does not match")):
         done = _say(tmp_path, audio, text=text)
         assert done.returncode == 10, done.stderr
         lines = [line for line in done.stderr.splitlines() if line.startswith("imagetalk:")]

@@ -11,19 +11,25 @@ the recording's own samples, at its own rate, its whole length.
 from __future__ import annotations
 
 import os
+import tempfile
+import wave
+
+import numpy as np
 
 from imagetalk import pipeline
 from imagetalk.errors import RecordingError
 from imagetalk.media.recording import Recording, read_recording
 from imagetalk.settings import Settings
+from imagetalk.text.syllables import to_items
 from imagetalk.types import ExpressionPool, Face, Pause, Speech, Syllable, Timeline
 
 __all__ = ["recorded_speech", "transcript_of", "say_recording", "replay_recording", "MIN_MATCH", "READING_VOICE"]
 
-#: Below this match (:attr:`imagetalk.speech.align.Alignment.match`) the transcript clearly is not what
-#: the recording says. The same words scored 0.70-0.96 on our voices; other sentences of about the same
-#: length scored 0.27-0.84, so only some of them are caught; a transcript of a very different length
-#: (two syllables for a 6 s recording) scores 0.
+#: Below this match the transcript clearly is not what the recording says. The match is the alignment's
+#: (:attr:`imagetalk.speech.align.Alignment.match`, which alone cannot tell a wrong sentence of the same length
+#: from the right one), and, where the recogniser is installed, the share of the transcript's syllables heard
+#: in the recording's first 20 s. Our two voices' three sentences, each given its own transcript and the two
+#: others': all six right ones 0.61-0.96, all twelve wrong ones 0.00-0.47; the real clip 0.84.
 MIN_MATCH = 0.5
 #: The voice that reads the transcript for the alignment, unless the settings name another. Measured on the one
 #: real recording we have (a woman, 3.5 s): read by espeak, the lips of the video followed her sound with a
@@ -65,16 +71,66 @@ def recorded_speech(path: str | os.PathLike[str], text: str | None, reading_voic
     if max_s is not None and recording.duration_s > max_s:  # before the slow work, recognition and alignment
         raise RecordingError(f"recording {recording.name!r} lasts {recording.duration_s / 60:.1f} minutes, more than "
                              f"the {max_s / 60:g} allowed here; cut it into parts")
-    if text is None or not text.strip():
+    given = text is not None and bool(text.strip())
+    if not given:
         text = recognise(path)  # a one-line error naming the extra if the recogniser is not installed
     reading = pipeline.speak(text, reading_voice)
     syllables = [isinstance(item, Syllable) for item in reading.items]
     alignment = align_spans(recording.samples, recording.sample_rate, reading.audio, reading.sample_rate,
                             reading.spans_s, syllables)
-    if alignment.match < MIN_MATCH:
-        raise RecordingError(f"the transcript does not match {recording.name!r} (match {alignment.match:.2f} of "
-                             f"1, below {MIN_MATCH}); check that --text is what the recording says")
-    return _as_speech(recording, reading.items, alignment.spans_s), alignment.match
+    match = alignment.match
+    if given and match >= MIN_MATCH:
+        match = min(match, _heard_share(recording, reading.items, alignment.spans_s))
+    if match < MIN_MATCH:
+        raise RecordingError(f"the transcript does not match {recording.name!r} (match {match:.2f} of 1, below "
+                             f"{MIN_MATCH}); check that --text is what the recording says")
+    return _as_speech(recording, reading.items, alignment.spans_s), match
+
+
+#: How much of the recording the recogniser checks a given transcript against, seconds from its start.
+_CHECKED_S = 20.0
+
+
+def _heard_share(recording: Recording, items, spans_s) -> float:
+    """The share of the transcript's syllables in the recording's first 20 s that the recogniser hears there
+    (toneless, one minus their edit distance over their count); 1 where the recogniser is not installed.
+
+    The alignment's own score cannot tell a wrong sentence of the same length and rhythm from the right one,
+    as any path fits somewhat; words heard can. Our voices' right transcripts were heard at 86-100 %, other
+    sentences at 0-30 %.
+    """
+    from imagetalk.speech.recognise import recognise, recogniser_installed
+
+    if not recogniser_installed():
+        return 1.0
+    end_s = min(recording.duration_s, _CHECKED_S)
+    said = [item.spoken.rstrip("12345") for item, (start, _end) in zip(items, spans_s, strict=True)
+            if isinstance(item, Syllable) and start < end_s - 0.1]
+    if not said:
+        return 1.0
+    with tempfile.TemporaryDirectory(prefix="imagetalk-heard-") as folder:
+        window = os.path.join(folder, "start.wav")
+        samples = recording.samples[: int(end_s * recording.sample_rate)]
+        with wave.open(window, "wb") as out:
+            out.setnchannels(1)
+            out.setsampwidth(2)
+            out.setframerate(recording.sample_rate)
+            out.writeframes((np.clip(samples, -1.0, 1.0) * 32767).astype("<i2").tobytes())
+        try:
+            heard_text = recognise(window)
+        except RecordingError:  # no words heard at all
+            return 0.0
+    heard = [item.spoken.rstrip("12345") for item in to_items(heard_text) if isinstance(item, Syllable)]
+    return max(0.0, 1.0 - _edit_distance(heard, said) / len(said))
+
+
+def _edit_distance(a: list[str], b: list[str]) -> int:
+    row = list(range(len(b) + 1))
+    for i, x in enumerate(a, 1):
+        previous, row[0] = row[0], i
+        for j, y in enumerate(b, 1):
+            previous, row[j] = row[j], min(row[j] + 1, row[j - 1] + 1, previous + (x != y))
+    return row[-1]
 
 
 def transcript_of(speech: Speech) -> str:
