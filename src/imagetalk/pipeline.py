@@ -45,6 +45,7 @@ from imagetalk.speech import (
     list_voices,
     speak_clauses,
     speak_into,
+    voice_groups,
     voices,
 )
 from imagetalk.text.decode import decode_text
@@ -59,7 +60,7 @@ __all__ = [
     "VIDEO_LEAD_S", "PLAYBACK_LEAD_S", "TAIL_S", "LIVE_FPS", "LIVE_SIZE_PX",
     "Settings", "TimingRules", "LifeSettings", "Face", "Video", "EMOTIONS",
     "read_face", "phone_photo_kind", "fit_face", "expression_pool",
-    "voices", "list_voices", "fetch_weights", "record_pool", "check_pool",
+    "voices", "list_voices", "voice_groups", "fetch_weights", "record_pool", "check_pool",
     "speak", "speak_stream", "pad_speech", "lead_for", "speak_padded", "animate", "idle_timeline",
     "frames", "offsets", "say", "video_of", "replay", "load_timeline",
     "shift", "shift_spans", "concat", "with_mouth", "since", "first_change_s",
@@ -76,8 +77,7 @@ _LAZY = {**dict.fromkeys(("FaceView", "Poser", "pose_at", "output_size", "draw_m
          "load_talk_mask": "imagetalk.face.mask", "check_video_output": "imagetalk.media.formats",
          "list_faces": "imagetalk.face.search", "source_scale": "imagetalk.media.size"}
 __all__ += sorted(_LAZY)
-_SENTENCE_ENDS = "。！？!?.…\n"
-_VIDEO_SCAN_S = 10.0
+_SENTENCE_ENDS, _VIDEO_SCAN_S = "。！？!?.…\n", 10.0
 
 
 def __getattr__(name: str) -> Any:

@@ -10,6 +10,7 @@ samples over clause by clause (long texts, in little memory).
 """
 
 from imagetalk.speech._util import Joined, join_into, join_speech
+from imagetalk.speech.catalogue import ListedVoice, VoiceGroup, voice_groups
 from imagetalk.speech.neural import ensure_neural_weights
 from imagetalk.speech.pinyin import baker_phones, base_syllables, toned_syllables
 from imagetalk.speech.pool import PoolReport, build_pool, check_pool
@@ -42,6 +43,9 @@ __all__ = [
     "VOICE_NAMES",
     "VoiceInfo",
     "list_voices",
+    "voice_groups",
+    "VoiceGroup",
+    "ListedVoice",
     "speak_clauses",
     "speak_into",
     "join_speech",

@@ -46,21 +46,18 @@ class LifeChoices:
         ``rate``, ``strength`` (of the emotion), ``head`` (motion) and ``jitter`` (px).
     voice_labels : dict of str to str
         What the page shows for each voice: who it sounds like and whether it is cleared for commercial use.
+    voice_groups : tuple of (str, str, tuple of str)
+        The chooser's groups in order (women, men, children, other): key, title and the voices' names.
+    voice_samples : dict of str to str
+        The short line each voice says as its sample (``pipeline.voice_groups``).
     """
 
     voices: tuple[str, ...]
     coarticulation: tuple[str, ...]
     ranges: dict[str, Range]
     voice_labels: dict[str, str]
-
-
-_WHO = {("female", "adult"): "woman", ("male", "adult"): "man", ("male", "child"): "boy", ("female", "child"): "girl"}
-
-
-def _voice_label(spec) -> str:
-    who = _WHO.get((spec.sex, spec.age), "")
-    use = "commercial use ok" if spec.commercial else "not for commercial use"
-    return f"{spec.name}: {who}, {use}" if who else f"{spec.name}: {use}"
+    voice_groups: tuple[tuple[str, str, tuple[str, ...]], ...]
+    voice_samples: dict[str, str]
 
 
 def _range(cls: type, name: str) -> Range:
@@ -78,6 +75,8 @@ def life_choices() -> LifeChoices:
     # The default first, then women, men and children, so the list reads by who is speaking.
     ordered = sorted(named, key=lambda spec: (spec.name != default, spec.age == "child", spec.sex != "female"))
     voices = tuple(spec.name for spec in ordered)
+    groups = pipeline.voice_groups(ordered)  # by who is speaking; the non-neural voices apart
+    listed = [voice for group in groups for voice in group.voices]
     methods = option_of(pipeline.TimingRules, "coarticulation").choices or ()
     method = default_of(pipeline.TimingRules, "coarticulation")
     return LifeChoices(voices=voices, coarticulation=tuple(sorted(methods, key=lambda name: name != method)),
@@ -86,7 +85,10 @@ def life_choices() -> LifeChoices:
                                "strength": Range(0.7, 0.0, 1.0),
                                "head": _range(pipeline.LifeSettings, "head"),
                                "jitter": _range(pipeline.LifeSettings, "jitter_px")},
-                       voice_labels={spec.name: _voice_label(spec) for spec in named})
+                       voice_labels={voice.name: voice.label for voice in listed},
+                       voice_groups=tuple((group.key, group.title, tuple(v.name for v in group.voices))
+                                          for group in groups),
+                       voice_samples={voice.name: voice.sample for voice in listed})
 
 
 CHOICES = life_choices()

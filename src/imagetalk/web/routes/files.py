@@ -37,6 +37,9 @@ def info(state: StateDep):
     gaze (``gaze``: x and y, degrees)."""
     generic = generic_mask()
     return {"voices": list(CHOICES.voices), "voice_labels": dict(CHOICES.voice_labels),
+            "voice_groups": [{"key": key, "title": title, "voices": list(names)}
+                             for key, title, names in CHOICES.voice_groups],
+            "voice_samples": dict(CHOICES.voice_samples),
             "sample_rates": dict(state.sample_rates),
             "emotions": list(pipeline.EMOTIONS), "coarticulation": list(CHOICES.coarticulation),
             "ranges": {name: {"default": r.default, "low": r.low, "high": r.high}
