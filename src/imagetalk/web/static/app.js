@@ -214,6 +214,8 @@ function wireSpeech() {
   });
   $("text").addEventListener("compositionend", () => preparer.schedule(0));
   $("voice").addEventListener("change", () => sound.open(voiceName(), speaker.active()));
+  // The chosen voice says its sample line (the server's, naming its kind), as Speak says a text.
+  $("voice-sample").addEventListener("click", () => speaker.speak((page.info.voice_samples || {})[voiceName()]));
   sound.open(voiceName(), speaker.active()); // opened now, so that Speak does not wait for it
   $("download").addEventListener("click", async () => {
     say("rendering the MP4 on the server…");
@@ -245,11 +247,25 @@ function wireEditor() {
 // The paper's names for the two coarticulation methods (section 4.2).
 const METHOD_LABELS = { continuous: "continuous (b)", neutral: "neutral (a)" };
 
+// The voice chooser: one <optgroup> per group the server sends (women, men, children, then the voices that
+// are not neural), each voice labelled with who it is and whether commercial use is allowed.
+function voiceGroups(info) {
+  const label = (name) => (info.voice_labels || {})[name] || name;
+  if (!info.voice_groups) return info.voices.map((name) => new Option(label(name), name));
+  return info.voice_groups.map((group) => {
+    const element = document.createElement("optgroup");
+    element.label = group.title; element.dataset.group = group.key;
+    element.append(...group.voices.map((name) => new Option(label(name), name)));
+    return element;
+  });
+}
+
 // The voices, methods and ranges come from the server, which reads them from the settings' own
 // declarations: the page repeats no default and no bound.
 function applyChoices(info) {
   const options = (names, label) => names.map((name) => new Option(label(name), name));
-  $("voice").replaceChildren(...options(info.voices, (name) => (info.voice_labels || {})[name] || name));
+  $("voice").replaceChildren(...voiceGroups(info));
+  $("voice").value = info.voices[0]; // the default, wherever its group is
   $("coarticulation").replaceChildren(...options(info.coarticulation, (name) => METHOD_LABELS[name] || name));
   $("emotion").append(...options(info.emotions, (name) => name));
   for (const [name, range] of Object.entries(info.ranges || {})) {

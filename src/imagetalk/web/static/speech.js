@@ -71,10 +71,10 @@ export class Speaker {
     u.track.stop();
   }
 
-  async speak() {
+  // Speak `text` (by default the text box's) in the chosen voice.
+  async speak(text = $("text").value) {
     if (!this.sid) { fail("choose a face image first"); return; }
-    const text = $("text").value;
-    if (!text.trim()) { fail("type some Chinese text first"); return; }
+    if (!text || !text.trim()) { fail("type some Chinese text first"); return; }
     await this.run((signal) => speak(this.sid, speakBody(text), signal), "speaking…");
   }
 
