@@ -37,6 +37,7 @@ from imagetalk.errors import ImageTalkError
 from imagetalk.live.clock import Clock, Mixer, Silent
 from imagetalk.live.schedule import Piece, Schedule
 from imagetalk.live.speaker import LEAD_S, Speaker, whole
+from imagetalk.live.voices import voice_command
 from imagetalk.live.window import Window, find_cjk_font, load_pygame
 from imagetalk.types import MouthKey, Speech, Timeline
 
@@ -186,11 +187,14 @@ class LivePlayer:
     def say(self, text: str) -> None:
         """Speak ``text`` after whatever is being said (Enter in the window does this).
 
-        ``/audio PATH [TEXT]`` speaks the recording at PATH instead, TEXT its transcript (:meth:`say_recording`).
+        ``/audio PATH [TEXT]`` speaks the recording at PATH instead, TEXT its transcript (:meth:`say_recording`);
+        ``/voices`` lists the voices and ``/voice NAME`` switches to one (:mod:`imagetalk.live.voices`).
         """
         text = text.strip()
         command = audio_command(text)
-        if command is not None:
+        if (shown := voice_command(text, self.use_voice, self.say)) is not None:
+            self._note(shown)
+        elif command is not None:
             if isinstance(command, str):
                 self._note(command)
             else:
@@ -203,6 +207,11 @@ class LivePlayer:
         ``text`` aligned in it, or, without ``text``, of the words recognised (shown as ``heard: ...``).
         A recording that cannot be used is one line in the window, as a text that cannot be spoken."""
         self._speaker.submit_recording(path, text, time.perf_counter())
+
+    def use_voice(self, name: str) -> None:
+        """Speak what is typed from now on with voice ``name``; a :class:`SettingsError` if it is unknown."""
+        self.settings = self._speaker.settings = dataclasses.replace(self.settings, voice=name)
+        self.voice = name
 
     def next_image(self) -> None:
         """Show the next picture (Tab), fitting its mask the first time; pictures without a face are skipped."""

@@ -97,7 +97,8 @@ class Speaker:
 
         ``entered_s`` is ``time.perf_counter()`` when it was typed (for the latency figures).
         """
-        return self._submit(lambda: self.stream(text, self.settings.voice, self.settings.rate), entered_s)
+        voice, rate = self.settings.voice, self.settings.rate  # as it is now: a later /voice is for later texts
+        return self._submit(lambda: self.stream(text, voice, rate), entered_s)
 
     def submit_recording(self, path: str | os.PathLike[str], text: str | None, entered_s: float) -> int:
         """Speak the recording at ``path`` after what is before it, ``text`` its transcript (None: recognised,

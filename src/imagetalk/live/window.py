@@ -108,7 +108,8 @@ class Window:
     composing : str
         The IME's composition, not yet committed.
     message : str
-        A problem to show instead of the help line, until the next Enter.
+        A problem to show instead of the help line, until the next Enter. Its first line goes in the bar;
+        any further lines (the ``/voices`` list) are drawn over the top of the face.
     """
 
     def __init__(self, pygame, size_px: tuple[int, int], title: str, actions: Mapping[str, Callable[[], object]],
@@ -244,6 +245,8 @@ class Window:
         if (width, height) != self.size:
             self._open((width, height), title)
         self.screen.blit(pg.image.frombuffer(frame, (width, height), "RGB"), (0, 0))
+        if "\n" in self.message:
+            self.screen.blit(self._message_panel(), (0, 0))
         self.screen.blit(self._prompt_bar(title, tuple(status)), (0, height))
         pg.display.flip()
 
@@ -271,10 +274,24 @@ class Window:
         line = self.shown(self.typed) + (f"[{self.shown(self.composing)}]" if self.composing else "")
         bar.blit(self._fit_text(self._font, "> " + line + "▏" if line else "> ", (235, 235, 235)), (6, 4))
         status_line = " · ".join(part for part in (title, *status) if part)
-        bar.blit(self._fit_text(self._small, self.message or (status_line + " — " + _HELP), (150, 160, 170)),
+        message = self.message.split("\n", 1)[0]
+        bar.blit(self._fit_text(self._small, message or (status_line + " — " + _HELP), (150, 160, 170)),
                  (6, BAR_PX - 20))
         self._bar_key, self._bar = key, bar
         return bar
+
+    def _message_panel(self):
+        """The message's lines after the first, on a dark translucent panel (cached while it stays)."""
+        key = (self.message, self.size)
+        if getattr(self, "_panel_key", None) != key:
+            pg, lines = self._pg, self.message.split("\n")[1:]
+            step = self._small.get_linesize()
+            panel = pg.Surface((self.size[0], min(self.size[1], step * len(lines) + 8)), pg.SRCALPHA)
+            panel.fill((0, 0, 0, 180))
+            for row, line in enumerate(lines):
+                panel.blit(self._fit_text(self._small, line, (225, 228, 232)), (6, 4 + row * step))
+            self._panel_key, self._panel = key, panel
+        return self._panel
 
     def _fit_text(self, font, text: str, colour: tuple[int, int, int]):
         limit = self.size[0] - 12
