@@ -287,7 +287,7 @@ class Window:
             pg, lines = self._pg, self.message.split("\n")[1:]
             step = self._small.get_linesize()
             panel = pg.Surface((self.size[0], min(self.size[1], step * len(lines) + 8)), pg.SRCALPHA)
-            panel.fill((0, 0, 0, 180))
+            panel.fill((0, 0, 0, 200))
             for row, line in enumerate(lines):
                 panel.blit(self._fit_text(self._small, line, (225, 228, 232)), (6, 4 + row * step))
             self._panel_key, self._panel = key, panel

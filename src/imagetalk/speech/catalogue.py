@@ -7,10 +7,11 @@ page receives them from ``/api/info`` and the live window reads them here.
 
 >>> from imagetalk.speech import list_voices
 >>> from imagetalk.speech.catalogue import voice_groups
->>> [(group.key, [v.name for v in group.voices][:2]) for group in voice_groups(list_voices())]
-... # doctest: +NORMALIZE_WHITESPACE
-[('women', ['neural', 'zf_xiaobei']), ('men', ['zm_yunjian', 'zm_yunyang']), ('children', ['zm_yunxia']),
- ('other', ['espeak', 'pool:DIR'])]
+>>> groups = voice_groups(list_voices())
+>>> [group.key for group in groups]
+['women', 'men', 'children', 'other']
+>>> [(voice.label, voice.sample) for voice in groups[2].voices]
+[('zm_yunxia: boy, commercial use ok', '你好，我是男孩的声音。')]
 """
 
 from __future__ import annotations
