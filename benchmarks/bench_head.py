@@ -25,17 +25,11 @@ from pathlib import Path
 
 os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
+from bench_eyes import TEXT, faces  # noqa: E402  (the same three photos and sentence as the eyes' benchmark)
+
 from imagetalk import pipeline as P  # noqa: E402
 from imagetalk.animate.export import timeline_to_json  # noqa: E402
 from imagetalk.animate.head import PIVOT_BEHIND  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
-PHOTOS = ROOT / "tests" / "data" / "photos"
-TEXT = "今天天氣很好，我們一起去公園散步吧。你看那邊的湖水多麼清澈。"
-
-
-def faces() -> list[tuple[str, Path]]:
-    return [(p.stem, p) for p in sorted(PHOTOS.glob("*.jpg"))[:3]]
 
 
 def flat(timeline, face_width_px: float):

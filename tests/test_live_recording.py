@@ -44,10 +44,7 @@ def face_path():
 
 @pytest.fixture(scope="module")
 def spoken():
-    try:
-        return pipeline.speak(TEXT, "neural")
-    except Exception as error:  # noqa: BLE001 - no models here
-        pytest.skip(f"the neural voice is not available: {error}")
+    return pipeline.speak(TEXT, "neural")
 
 
 @pytest.fixture(scope="module")

@@ -41,10 +41,7 @@ def wav_bytes(samples: np.ndarray, rate: int) -> bytes:
 @pytest.fixture(scope="module")
 def spoken():
     """Our neural voice reading TEXT: the recording, and its exact syllable starts."""
-    try:
-        return pipeline.speak(TEXT, "neural")
-    except Exception as error:  # noqa: BLE001 - no models here
-        pytest.skip(f"the neural voice is not available: {error}")
+    return pipeline.speak(TEXT, "neural")
 
 
 @pytest.fixture(scope="module")

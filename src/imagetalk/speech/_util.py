@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import tempfile
 import wave
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -326,3 +327,25 @@ def at_loudness(audio: np.ndarray, gain_db: float) -> np.ndarray:
 
     Pointwise, so a clause made in parts is the same as made whole."""
     return soft_limit(np.asarray(audio, np.float32) * np.float32(10 ** (gain_db / 20)))
+
+
+def fetched_into_cache(target: Path, lock, announce: str | None, fetch: Callable[[Path], Path]) -> Path:
+    """``target``, fetched once into the cache: ``fetch(folder)`` makes the file in a temporary folder beside
+    it, which is then moved into place, so a half-fetched file is never taken for a whole one.
+
+    ``lock`` keeps two threads from fetching at once; ``announce`` is printed on standard error first (None:
+    quiet). Raises VoiceError if the cache folder cannot be made (``fetch`` raises its own).
+    """
+    with lock:
+        if target.is_file():
+            return target
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise VoiceError(f"cannot create the cache folder {str(target.parent)!r} ({exc}); "
+                             "set IMAGETALK_CACHE to a writable folder") from None
+        if announce:
+            print(announce, file=sys.stderr, flush=True)
+        with tempfile.TemporaryDirectory(prefix=".download-", dir=target.parent) as folder:
+            os.replace(fetch(Path(folder)), target)
+    return target
