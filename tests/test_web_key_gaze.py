@@ -107,8 +107,13 @@ def test_the_gaze_sliders_set_save_and_stream_the_key_frames_gaze(open_page, ser
         plain = pipeline.FaceView.of(session.face)  # the packaged key frames, without the user's gaze
         model = np.array([plain.gaze(timeline, t) for t in times])
         assert np.abs(gaze - expected).max() <= 0.13, "the stream carries FaceView.gaze"
-        middle = slice(len(times) // 4, 3 * len(times) // 4)
-        turn = (expected - model)[middle]
+        middle = np.zeros(len(times), bool)
+        middle[len(times) // 4: 3 * len(times) // 4] = True
+        # Where the gaze model already looks so far that the key frame's look would pass the caps (20° and 12°),
+        # the caps hold both alike: only frames with room for the whole look show it.
+        room = middle & (model[:, 0] + LOOK[0] < 20.0) & (model[:, 1] + LOOK[1] > -12.0)
+        assert room.sum() >= max(5, 0.1 * middle.sum()), (room.sum(), middle.sum())
+        turn = (expected - model)[room]
         assert np.median(turn[:, 0]) > 0.6 * LOOK[0] and np.median(turn[:, 1]) < 0.6 * LOOK[1], np.median(turn, axis=0)
 
         # Forget: the key frame's own gaze again (none), on the page and on the server.
