@@ -6,6 +6,8 @@ speaks, so the test stays quick.
 
 from __future__ import annotations
 
+import time
+
 import pytest
 
 from imagetalk import pipeline
@@ -71,6 +73,10 @@ def test_the_chooser_shows_the_groups_and_the_sample_is_said_on_the_face(open_pa
                                timeout=30000)
         key = page.evaluate("() => window.imagetalk.utt.key")
         session = app.state.imagetalk.sessions.get(page.evaluate("() => window.imagetalk.sid"))
+        # The server keeps the utterance once its stream has ended, which the page may see a moment before.
+        deadline = time.monotonic() + 10
+        while key not in session.utterances and time.monotonic() < deadline:
+            time.sleep(0.05)
         speech = session.utterances[key].speech
         assert speech.voice == "espeak"
         said = "".join(item.text for item in speech.items if isinstance(item, Syllable))
