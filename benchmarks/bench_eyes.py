@@ -60,17 +60,26 @@ def per_frame_ms(view: P.FaceView, with_eyes: list, without: list, rounds: int =
     return a, b
 
 
-def cli_s(face: Path, *options: str) -> float:
+def imagetalk_command() -> str:
+    """The ``imagetalk`` script beside this Python, else the one on the PATH."""
     beside = Path(sys.executable).parent / "imagetalk"
-    command = str(beside) if beside.exists() else "imagetalk"
+    return str(beside) if beside.exists() else "imagetalk"
+
+
+def say_s(*arguments: str) -> float:
+    """The best wall time of three ``imagetalk say ARGUMENTS --voice espeak --size 512 -o OUT.mp4``."""
     best = float("inf")
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(3):
             start = time.perf_counter()
-            subprocess.run([command, "say", str(face), TEXT, "--voice", "espeak", "--size", "512", "-o",
-                            str(Path(tmp) / "out.mp4"), *options], check=True, capture_output=True)
+            subprocess.run([imagetalk_command(), "say", *arguments, "--voice", "espeak", "--size", "512", "-o",
+                            str(Path(tmp) / "out.mp4")], check=True, capture_output=True)
             best = min(best, time.perf_counter() - start)
     return best
+
+
+def cli_s(face: Path, *options: str) -> float:
+    return say_s(str(face), TEXT, *options)
 
 
 def main() -> None:

@@ -17,15 +17,13 @@ import dataclasses
 import json
 import math
 import os
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
-from bench_eyes import TEXT, faces  # noqa: E402  (the same three photos and sentence as the eyes' benchmark)
+from bench_eyes import TEXT, faces, say_s  # noqa: E402  (the same three photos and sentence as the eyes' benchmark)
 
 from imagetalk import pipeline as P  # noqa: E402
 from imagetalk.animate.export import timeline_to_json  # noqa: E402
@@ -58,16 +56,7 @@ def per_frame_ms(view: P.FaceView, turned, flat_timeline, rounds: int = 7) -> tu
 
 
 def cli_s(face: Path, timeline: Path) -> float:
-    beside = Path(sys.executable).parent / "imagetalk"
-    command = str(beside) if beside.exists() else "imagetalk"
-    best = float("inf")
-    with tempfile.TemporaryDirectory() as tmp:
-        for _ in range(3):
-            start = time.perf_counter()
-            subprocess.run([command, "say", str(face), "--from-timeline", str(timeline), "--voice", "espeak",
-                            "--size", "512", "-o", str(Path(tmp) / "out.mp4")], check=True, capture_output=True)
-            best = min(best, time.perf_counter() - start)
-    return best
+    return say_s(str(face), "--from-timeline", str(timeline))
 
 
 def main() -> None:

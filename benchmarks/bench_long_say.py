@@ -28,6 +28,7 @@ from pathlib import Path
 
 os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
+from bench_eyes import imagetalk_command  # noqa: E402
 from bench_long import PeakSampler, _chars_per_second, make_text  # noqa: E402
 
 
@@ -43,15 +44,10 @@ def cpu_idle_s() -> list[float]:
     return idle
 
 
-def _cli() -> str:
-    beside = Path(sys.executable).parent / "imagetalk"
-    return str(beside) if beside.exists() else "imagetalk"
-
-
 def from_outside(face: Path, text: str, args: argparse.Namespace, out: Path) -> tuple[float, float, list[float]]:
     """Wall seconds, peak MB and each core's idle seconds of one ``imagetalk say``."""
     idle_before, start = cpu_idle_s(), time.perf_counter()
-    process = subprocess.Popen([_cli(), "say", str(face), text, "--voice", args.voice, "--size", str(args.size),
+    process = subprocess.Popen([imagetalk_command(), "say", str(face), text, "--voice", args.voice, "--size", str(args.size),
                                 "--fps", str(args.fps), "-o", str(out), "--quiet"], stderr=subprocess.PIPE, text=True)
     sampler = PeakSampler(process.pid)
     _, errors = process.communicate()

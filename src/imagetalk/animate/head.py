@@ -409,7 +409,8 @@ def add_nods(head: tuple[HeadKey, ...], nods: Sequence[Nod], strength: float) ->
         return head
     times = np.array([k.time_s for k in head])
     pitch = np.array([k.pitch for k in head])
-    for nod in nods:
-        pitch = pitch + strength * nod.depth_deg * _nod_shape(times, nod.time_s)
+    for nod in nods:  # each only over its own half second of the curve, not the whole of a long one
+        near = slice(*np.searchsorted(times, [nod.time_s - _NOD_DOWN_S, nod.time_s + _NOD_UP_S]))
+        pitch[near] += strength * nod.depth_deg * _nod_shape(times[near], nod.time_s)
     pitch = np.clip(pitch, -SAFE_TURN_DEG[1], SAFE_TURN_DEG[1])
     return tuple(dataclasses.replace(k, pitch=float(p)) for k, p in zip(head, pitch, strict=True))

@@ -116,17 +116,20 @@ def _decode(container, stream, rate: int, channels: int, name: str) -> np.ndarra
     limit = int((MAX_RECORDING_S + 1.0) * rate)
     for frame in container.decode(stream):
         for converted in resampler.resample(frame):
-            planes = converted.to_ndarray()
-            pieces.append(planes.mean(axis=0, dtype=np.float64).astype(np.float32) if planes.shape[0] > 1
-                          else planes[0].astype(np.float32, copy=False))
-            total += planes.shape[1]
+            pieces.append(_mono(converted.to_ndarray()))
+            total += len(pieces[-1])
         if total > limit:
             raise _too_long(name, total / rate)
-    for converted in resampler.resample(None):
-        planes = converted.to_ndarray()
-        pieces.append(planes.mean(axis=0).astype(np.float32) if planes.shape[0] > 1 else planes[0])
+    pieces.extend(_mono(converted.to_ndarray()) for converted in resampler.resample(None))
     samples = np.concatenate(pieces) if pieces else np.zeros(0, np.float32)
     return np.clip(samples, -1.0, 1.0).astype(np.float32, copy=False)
+
+
+def _mono(planes: np.ndarray) -> np.ndarray:
+    """One float32 channel of ``(channels, samples)`` planes: the only one, or the mean of several."""
+    if planes.shape[0] == 1:
+        return planes[0].astype(np.float32, copy=False)
+    return planes.mean(axis=0, dtype=np.float64).astype(np.float32)
 
 
 def _loudest_rms(samples: np.ndarray, rate: int) -> float:

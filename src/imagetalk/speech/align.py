@@ -94,7 +94,11 @@ def spectra(samples: np.ndarray, sample_rate: int) -> np.ndarray:
     (F, 20) float32 array
         One row per 10 ms, ``F = ceil(N / hop)``.
     """
-    logmel = _log_mel(samples, sample_rate)
+    return _cepstra(_log_mel(*_frames(samples, sample_rate), sample_rate))
+
+
+def _cepstra(logmel: np.ndarray) -> np.ndarray:
+    """:func:`spectra` of a log-mel spectrum."""
     bands = logmel.shape[1]
     dct = np.cos(np.pi / bands * (np.arange(bands)[None, :] + 0.5) * np.arange(1, _COEFFICIENTS + 1)[:, None])
     cepstra = logmel @ dct.T
@@ -107,6 +111,7 @@ def spectra(samples: np.ndarray, sample_rate: int) -> np.ndarray:
 
 def _frames(samples: np.ndarray, sample_rate: int) -> tuple[np.ndarray, int]:
     """Windowed frames every hop, centred on ``hop * i`` (zero padded), and the FFT size."""
+    samples = np.asarray(samples, np.float64)
     hop = max(1, round(HOP_S * sample_rate))
     window = max(8, round(_WINDOW_S * sample_rate))
     count = max(1, math.ceil(len(samples) / hop))
@@ -117,8 +122,7 @@ def _frames(samples: np.ndarray, sample_rate: int) -> tuple[np.ndarray, int]:
     return padded[index] * np.hanning(window)[None, :], 1 << (window - 1).bit_length()
 
 
-def _log_mel(samples: np.ndarray, sample_rate: int) -> np.ndarray:
-    frames, size = _frames(np.asarray(samples, np.float64), sample_rate)
+def _log_mel(frames: np.ndarray, size: int, sample_rate: int) -> np.ndarray:
     power = np.abs(np.fft.rfft(frames, size, axis=1)) ** 2
     top = min(7600.0, sample_rate / 2.0)
     mel = np.linspace(_mel(80.0), _mel(top), _MEL_BANDS + 2)
@@ -139,7 +143,10 @@ def _mel(hz: float) -> float:
 
 def levels_db(samples: np.ndarray, sample_rate: int) -> np.ndarray:
     """Each 10 ms frame's level in dB (RMS over the window)."""
-    frames, _size = _frames(np.asarray(samples, np.float64), sample_rate)
+    return _levels(_frames(samples, sample_rate)[0])
+
+
+def _levels(frames: np.ndarray) -> np.ndarray:
     return 10.0 * np.log10(np.mean(frames ** 2, axis=1) + 1e-12)
 
 
@@ -316,9 +323,10 @@ def align_spans(recording: np.ndarray, recording_rate: int, reading: np.ndarray,
     Alignment
         The items' spans in the recording and the match score.
     """
-    reference, heard = spectra(reading, reading_rate), spectra(recording, recording_rate)
-    path, score = warp_path(reference, heard)
-    pause = _pauses(levels_db(recording, recording_rate))
+    frames, size = _frames(recording, recording_rate)  # once, for both its cepstra and its levels
+    heard = _cepstra(_log_mel(frames, size, recording_rate))
+    path, score = warp_path(spectra(reading, reading_rate), heard)
+    pause = _pauses(_levels(frames))
     spans: list[tuple[float, float]] = []
     previous_end = 0.0
     for (start_s, end_s), is_syllable in zip(reading_spans_s, syllable, strict=True):
