@@ -1,30 +1,43 @@
-"""A profile of the path users run (issue 21): ``imagetalk say`` on a 60 s text at 512 px, 30 fps, default voice.
+"""A profile of the path users run (issue 21): ``imagetalk say`` on a 60 s text at 512 px, 30 fps.
 
-Run: ``python benchmarks/bench_long_say.py [--seconds 60] [--voice neural] [--size 512] [--fps 30]``.
+Run: ``python benchmarks/bench_long_say.py [--seconds 60] [--voices neural,espeak] [--size 512] [--fps 30]``.
 
-Two parts, in one run:
+Four parts, in one run:
 
-1. **The command line, from outside.** One ``imagetalk say`` process on the astronaut photo. Its wall time
-   against the audio's length (the issue's target: 0.1), the peak resident memory of its process tree (read
-   from ``/proc`` ten times a second; target 500 MB), and how long each core stood idle meanwhile (from
-   ``/proc/stat``), so it shows whether both cores were kept busy.
+1. **The command line, from outside**, once per voice (the default voice, then espeak). One ``imagetalk say``
+   process on the astronaut photo: its wall time against the audio's length (the issue's targets: 0.1 with
+   the default voice, 0.06 with espeak), the CPU time of its process tree (so ``cores busy`` = CPU / wall
+   shows how well the two cores are used), the tree's peak resident memory (read from ``/proc`` ten times
+   a second; target 500 MB), and how long each core stood idle meanwhile (``/proc/stat``: on a loaded
+   machine this counts other work too).
 2. **The stages, inside one process**, the same job taken apart: start-up (importing the package, in a fresh
-   process), text, voice, fit, animate, then per frame the pose, the drawing (warp, mouth interior and eyes,
-   ``FaceView.render``), and the encoding and muxing of the drawn frames (``write_video`` on frames made
-   ahead). The per-frame figures are the mean over the whole video.
+   process), text, voice, fit, animate, then per frame the pose and the drawing (warp, mouth interior and
+   eyes, ``FaceView.render``), and ``frame_at`` (both) against ``bench_render.py``'s figure for the same
+   face and size (its renderer drawing incrementally into one buffer; target within 1.5x).
+3. **The encoder**, on 300 of the drawn frames: the settings the MP4 uses, against the floor (libx264
+   ``ultrafast``, the same library ``ffmpeg -preset ultrafast`` runs) and others, each with its CPU time per
+   frame, its size, and its quality as luma PSNR against the drawn frames and against the MP4's own
+   settings.
+4. **The voice's two models**, alone: the acoustic model's and the vocoder's real-time factors (CPU seconds
+   per second of speech) with one and with two threads.
 
-Prints a table of each; the ratios are to the audio's length, measured in the same run.
+Prints a table of each; the ratios are to the audio's length (or to the baseline named), measured in the
+same run.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
 import time
+from fractions import Fraction
 from pathlib import Path
+
+import numpy as np
 
 os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
@@ -44,17 +57,24 @@ def cpu_idle_s() -> list[float]:
     return idle
 
 
-def from_outside(face: Path, text: str, args: argparse.Namespace, out: Path) -> tuple[float, float, list[float]]:
-    """Wall seconds, peak MB and each core's idle seconds of one ``imagetalk say``."""
-    idle_before, start = cpu_idle_s(), time.perf_counter()
-    process = subprocess.Popen([imagetalk_command(), "say", str(face), text, "--voice", args.voice, "--size", str(args.size),
-                                "--fps", str(args.fps), "-o", str(out), "--quiet"], stderr=subprocess.PIPE, text=True)
+def _children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def from_outside(face: Path, text: str, voice: str, args: argparse.Namespace, out: Path) -> dict[str, object]:
+    """Wall and CPU seconds, peak MB and each core's idle seconds of one ``imagetalk say``."""
+    idle_before, cpu_before, start = cpu_idle_s(), _children_cpu_s(), time.perf_counter()
+    process = subprocess.Popen([imagetalk_command(), "say", str(face), text, "--voice", voice, "--size",
+                                str(args.size), "--fps", str(args.fps), "-o", str(out), "--quiet"],
+                               stderr=subprocess.PIPE, text=True)
     sampler = PeakSampler(process.pid)
     _, errors = process.communicate()
     wall, peak = time.perf_counter() - start, sampler.stop()
     if process.returncode != 0:
         raise SystemExit(f"imagetalk say failed: {errors.strip().splitlines()[-1]}")
-    return wall, peak, [after - before for before, after in zip(idle_before, cpu_idle_s(), strict=True)]
+    return {"wall": wall, "cpu": _children_cpu_s() - cpu_before, "peak": peak,
+            "idle": [after - before for before, after in zip(idle_before, cpu_idle_s(), strict=True)]}
 
 
 def startup_s() -> float:
@@ -63,10 +83,11 @@ def startup_s() -> float:
     return time.perf_counter() - start
 
 
-def stages(face_path: Path, text: str, args: argparse.Namespace, folder: Path) -> tuple[dict[str, float], float]:
-    """Seconds of each stage of the same job in this process, and the audio's length."""
+def stages(face_path: Path, text: str, args: argparse.Namespace) -> tuple[dict[str, float], float, list]:
+    """Seconds of each stage of the same job in this process, the audio's length, and 300 drawn frames."""
+    from bench_render import make_renderer, talking_vertices, timeit
+
     from imagetalk import pipeline
-    from imagetalk.media.video import write_video
     from imagetalk.text.syllables import to_items
 
     timed: dict[str, float] = {}
@@ -77,9 +98,10 @@ def stages(face_path: Path, text: str, args: argparse.Namespace, folder: Path) -
         timed[name] = time.perf_counter() - start
         return result
 
-    settings = pipeline.Settings(voice=args.voice, size=args.size, fps=args.fps)
+    voice = args.voices[0]
+    settings = pipeline.Settings(voice=voice, size=args.size, fps=args.fps)
     clock("text", lambda: to_items(text))
-    speech = clock("voice", lambda: pipeline.speak_padded(text, args.voice))
+    speech = clock("voice", lambda: pipeline.speak_padded(text, voice))
     face = clock("fit", lambda: pipeline.fit_face(pipeline.read_face(face_path)[0], face_path.name))
     timeline = clock("animate", lambda: pipeline.animate(speech, settings, 0))
     video = pipeline.video_of(face, speech, timeline, settings)
@@ -87,47 +109,182 @@ def stages(face_path: Path, text: str, args: argparse.Namespace, folder: Path) -
     view.frame(video.timeline, 0.0)  # kernels compiled or loaded outside the timing
     times = [index / video.fps for index in range(video.n_frames)]
     poses = clock("pose", lambda: [view.pose(video.timeline, t) for t in times])
-    drawn = clock("draw", lambda: [view.render(v, view.tongue(video.timeline, t), view.gaze(video.timeline, t)).copy()
-                                   for v, t in zip(poses, times, strict=True)])
-    clock("encode + mux", lambda: write_video(folder / "stages.mp4", iter(drawn), len(drawn), video.fps,
-                                              speech.audio, speech.sample_rate))
-    return timed, speech.duration_s
+    kept: list[np.ndarray] = []
+
+    def draw() -> None:
+        for index, (vertices, t) in enumerate(zip(poses, times, strict=True)):
+            frame = view.render(vertices, view.tongue(video.timeline, t), view.gaze(video.timeline, t),
+                                view.depth(video.timeline, t))
+            if index < 300:
+                kept.append(frame.copy())
+
+    clock("draw", draw)
+    clock("frame_at (pose and draw)", lambda: [view.frame(video.timeline, t) for t in times])
+    # bench_render's figure: the same face at the same size, drawn incrementally into one buffer.
+    renderer = make_renderer(face, view.size_px if face.image.shape[1::-1] != tuple(view.size_px) else None)
+    buffer = np.empty((view.size_px[1], view.size_px[0], 3), np.uint8)
+    vertices = talking_vertices(face)
+    renderer.render(vertices[0], out=buffer)
+    timed["bench_render figure"] = timeit(lambda v: renderer.render(v, out=buffer, incremental=True), vertices) \
+        * len(times)
+    return timed, speech.duration_s, kept
+
+
+_ENCODINGS = (("the MP4's settings", None), ("floor: ultrafast crf 18", {"preset": "ultrafast", "crf": "18"}),
+              ("superfast crf 18", {"preset": "superfast", "crf": "18"}),
+              ("veryfast crf 18, 1 thread", {"preset": "veryfast", "crf": "18", "threads": "1"}))
+
+
+def _encode(frames: list[np.ndarray], options: dict[str, str], fps: int, path: Path) -> tuple[float, float]:
+    """Wall and CPU seconds (all threads) of encoding ``frames`` to ``path`` with libx264 ``options``."""
+    import av
+
+    container = av.open(str(path), "w")
+    stream = container.add_stream("libx264", rate=fps)
+    stream.height, stream.width = frames[0].shape[:2]
+    stream.pix_fmt, stream.options = "yuv420p", dict(options)
+    stream.codec_context.time_base = Fraction(1, fps)
+    usage, start = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+    for index, rgb in enumerate(frames):
+        frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
+        frame.pts, frame.time_base = index, Fraction(1, fps)
+        container.mux(stream.encode(frame))
+    container.mux(stream.encode(None))
+    container.close()
+    after = resource.getrusage(resource.RUSAGE_SELF)
+    return time.perf_counter() - start, after.ru_utime + after.ru_stime - usage.ru_utime - usage.ru_stime
+
+
+def _luma(frames) -> np.ndarray:
+    return np.stack([f @ np.array([0.299, 0.587, 0.114], np.float32) for f in frames])
+
+
+def _decoded(path: Path) -> list[np.ndarray]:
+    import av
+
+    with av.open(str(path)) as container:
+        return [f.to_ndarray(format="rgb24").astype(np.float32) for f in container.decode(video=0)]
+
+
+def _psnr(a: np.ndarray, b: np.ndarray) -> float:
+    error = float(np.mean((a - b) ** 2))
+    return float("inf") if error == 0 else 10 * np.log10(255.0**2 / error)
+
+
+def encoders(frames: list[np.ndarray], fps: int, folder: Path) -> list[tuple[str, float, float, int, float, float]]:
+    """Per setting: CPU ms and wall ms a frame, KB, luma PSNR against the drawn frames and the MP4's settings."""
+    from imagetalk.media.formats import FORMATS
+
+    ours = dict(FORMATS[".mp4"].options)
+    source = _luma([f.astype(np.float32) for f in frames])
+    rows, reference = [], None
+    for name, options in _ENCODINGS:
+        path = folder / f"encoding{len(rows)}.mp4"
+        wall, cpu = _encode(frames, options or ours, fps, path)
+        luma = _luma(_decoded(path))
+        reference = luma if reference is None else reference
+        rows.append((name, cpu * 1000 / len(frames), wall * 1000 / len(frames), path.stat().st_size // 1024,
+                     _psnr(luma, source), _psnr(luma, reference)))
+    return rows
+
+
+def voice_models(text: str) -> list[tuple[int, float, float, float]]:
+    """Per thread count: the acoustic model's and the vocoder's CPU seconds per second of speech, and the audio."""
+    from imagetalk.speech import neural, neural_model
+    from imagetalk.text.syllables import to_items
+
+    rows = []
+    for threads in (1, 2):
+        engine = neural_model._Engine(neural.ensure_neural_weights(quiet=True), threads=threads)
+        spent = {"mel": 0.0, "vocode": 0.0}
+        for name in spent:
+            work = getattr(engine, name)
+
+            def timed(*a, _work=work, _name=name, **k):
+                start = time.process_time()
+                result = _work(*a, **k)
+                spent[_name] += time.process_time() - start
+                return result
+
+            setattr(engine, name, timed)
+        previous, neural_model._Engine._instance = neural_model._Engine._instance, engine
+        try:
+            speech = neural.NeuralVoice().speak(to_items(text))
+        finally:
+            neural_model._Engine._instance = previous
+        rows.append((threads, spent["mel"] / speech.duration_s, spent["vocode"] / speech.duration_s,
+                     speech.duration_s))
+    return rows
+
+
+_TARGETS = {"neural": 0.1, "espeak": 0.06}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0, help="length of the speech (default 60)")
-    parser.add_argument("--voice", default="neural", help="the voice (default neural, the CLI's default)")
+    parser.add_argument("--voices", default="neural,espeak", help="the voices, the CLI's default first")
     parser.add_argument("--size", type=int, default=512)
     parser.add_argument("--fps", type=int, default=30)
     args = parser.parse_args()
+    args.voices = args.voices.split(",")
     import cv2
     from skimage import data
 
-    text = make_text(args.seconds / 60.0, _chars_per_second(args.voice))
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         face = folder / "astronaut.png"
         cv2.imwrite(str(face), cv2.cvtColor(data.astronaut(), cv2.COLOR_RGB2BGR))
-        print(f"load {os.getloadavg()[0]:.2f} (1 min), {os.cpu_count()} cores, voice {args.voice}, "
-              f"{args.size} px, {args.fps} fps")
-        timed, audio_s = stages(face, text, args, folder)
-        wall, peak, idle = from_outside(face, text, args, folder / "cli.mp4")
-    frames = round(audio_s * args.fps)
-    print(f"\n{len(text)} characters, {audio_s:.1f} s of speech, {frames} frames\n")
-    print(f"{'imagetalk say (one process)':34} {'seconds':>8} {'x audio':>8}  target")
+        print(f"load {os.getloadavg()[0]:.2f} (1 min), {os.cpu_count()} cores, {args.size} px, {args.fps} fps")
+        outside = {}
+        for voice in args.voices:
+            text = make_text(args.seconds / 60.0, _chars_per_second(voice))
+            outside[voice] = (from_outside(face, text, voice, args, folder / f"cli_{voice}.mp4"),
+                              _audio_s(folder / f"cli_{voice}.mp4"))
+        text = make_text(args.seconds / 60.0, _chars_per_second(args.voices[0]))
+        timed, audio_s, kept = stages(face, text, args)
+        coded = encoders(kept, args.fps, folder)
+        models = voice_models(text) if "neural" in args.voices else []
+    print(f"\n{'imagetalk say, from outside':34} {'seconds':>8} {'x audio':>8}  target")
     print("-" * 62)
-    print(f"{'wall':34} {wall:8.1f} {wall / audio_s:8.3f}  <= 0.1 {'ok' if wall / audio_s <= 0.1 else 'NO'}")
-    print(f"{'peak memory (MB)':34} {peak:8.0f} {'':8}  <= 500 {'ok' if peak <= 500 else 'NO'}")
-    for core, seconds in enumerate(idle):
-        print(f"{f'core {core} idle':34} {seconds:8.1f} {seconds / wall:8.0%}  of the wall time")
-    print(f"\n{'stages (this process)':34} {'seconds':>8} {'x audio':>8} {'ms/frame':>9}")
+    for voice, (run, voice_audio_s) in outside.items():
+        target = _TARGETS.get(voice)
+        ratio = run["wall"] / voice_audio_s
+        verdict = "" if target is None else f"<= {target} {'ok' if ratio <= target else 'NO'}"
+        print(f"{f'{voice}: wall ({voice_audio_s:.1f} s of speech)':34} {run['wall']:8.1f} {ratio:8.3f}  {verdict}")
+        print(f"{f'{voice}: CPU, cores busy':34} {run['cpu']:8.1f} {run['cpu'] / voice_audio_s:8.3f}  "
+              f"{run['cpu'] / run['wall']:.2f} of {os.cpu_count()}")
+        print(f"{f'{voice}: peak memory (MB)':34} {run['peak']:8.0f} {'':8}  <= 500 {'ok' if run['peak'] <= 500 else 'NO'}")
+        idle = ", ".join(f"{seconds / run['wall']:.0%}" for seconds in run["idle"])
+        print(f"{f'{voice}: each core idle':34} {'':8} {'':8}  {idle} of the wall time")
+    frames = round(audio_s * args.fps)
+    print(f"\n{'stages (' + args.voices[0] + ', this process)':34} {'seconds':>8} {'x audio':>8} {'ms/frame':>9}")
     print("-" * 62)
     print(f"{'start-up (import, fresh process)':34} {startup_s():8.2f}")
     for name, seconds in timed.items():
-        per_frame = f"{seconds * 1000 / frames:9.2f}" if name in ("pose", "draw", "encode + mux") else ""
+        per_frame = f"{seconds * 1000 / frames:9.2f}" if name in ("pose", "draw") or "frame" in name else ""
         print(f"{name:34} {seconds:8.2f} {seconds / audio_s:8.3f} {per_frame}")
-    print(f"{'sum of stages':34} {sum(timed.values()):8.2f} {sum(timed.values()) / audio_s:8.3f}")
+    ratio = timed["frame_at (pose and draw)"] / timed["bench_render figure"]
+    print(f"{'frame_at / bench_render':34} {ratio:8.2f} {'':8}  <= 1.5 {'ok' if ratio <= 1.5 else 'NO'}")
+    print(f"\n{'encoder (' + str(len(kept)) + ' drawn frames)':30} {'CPU ms/f':>8} {'wall ms/f':>9} {'KB':>6} "
+          f"{'PSNR src':>8} {'PSNR mp4':>8}")
+    print("-" * 74)
+    for name, cpu, wall, size, psnr_source, psnr_ours in coded:
+        print(f"{name:30} {cpu:8.2f} {wall:9.2f} {size:6d} {psnr_source:8.2f} {psnr_ours:8.2f}")
+    if models:
+        print(f"\n{'neural voice alone (CPU s per s)':34} {'acoustic':>8} {'vocoder':>8} {'both':>8}")
+        print("-" * 62)
+        for threads, acoustic, vocoder, _duration in models:
+            print(f"{f'{threads} thread' + ('s' if threads > 1 else ''):34} {acoustic:8.3f} {vocoder:8.3f} "
+                  f"{acoustic + vocoder:8.3f}")
+
+
+def _audio_s(path: Path) -> float:
+    import av
+
+    with av.open(str(path)) as container:
+        audio = container.streams.audio[0]
+        return float(max(p.pts + p.duration for p in container.demux(audio) if p.size) * audio.time_base)
 
 
 if __name__ == "__main__":

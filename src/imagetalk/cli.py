@@ -284,7 +284,7 @@ def _video_output(path: str, *inputs: str | None) -> str:
 
 def _run_say(args: argparse.Namespace, image_path: str, text: str | None, face_args: argparse.Namespace | None
              ) -> int:
-    from imagetalk import pipeline
+    from imagetalk import pipeline, streamed
 
     output = _video_output(args.output or "out.mp4", image_path, getattr(args, "mask", None))
     for extra in (args.timeline, args.visemes, args.params):
@@ -294,7 +294,7 @@ def _run_say(args: argparse.Namespace, image_path: str, text: str | None, face_a
     saved = getattr(args, "from_timeline", None)
     timeline = pipeline.load_timeline(saved) if saved else None
     pool = pipeline.expression_pool(args.pool)
-    started = time.perf_counter()
+    started, progress = time.perf_counter(), not args.quiet and sys.stderr.isatty()
     if face_args is not None:
         pixels, name = pipeline.read_face(image_path, face_args.frame_time)
         face = pipeline.fit_face(pixels, name, face_args.mask, face_args.box, _points(face_args.points),
@@ -313,9 +313,10 @@ def _run_say(args: argparse.Namespace, image_path: str, text: str | None, face_a
         video = recorded.say_recording(face, audio, text, settings, args.seed, pool, args.reading_voice)
         if text is None:  # shown, so that a wrong word can be corrected and run again with --text
             print(f"heard: {''.join(s.text for s in video.timeline.syllables)}", file=sys.stderr)
-    else:
-        video = pipeline.say(face, text, settings, seed=args.seed, pool=pool)
-    video.save(output, progress=not args.quiet and sys.stderr.isatty())
+    else:  # the voice, the drawing and the encoding at once: written as it is made
+        video = streamed.save_said(face, text, output, settings, args.seed, pool, progress)
+    if timeline is not None or audio is not None:
+        video.save(output, progress=progress)
     pipeline.write_exports(video, args.timeline, args.visemes, args.params)
     elapsed = time.perf_counter() - started
     syllables = len(video.timeline.syllables)

@@ -14,6 +14,7 @@ import mmap
 import os
 import shutil
 import tempfile
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -212,9 +213,22 @@ class SampleSpool:
                               f"{str(folder or tempfile.gettempdir())!r} ({error.strerror}); set TMPDIR to a "
                               "writable folder") from None
         self._length = 0
+        self._lock = threading.Lock()  # one thread may append while another reads what is there
 
     def __len__(self) -> int:
         return self._length
+
+    def __getitem__(self, span: slice) -> np.ndarray:
+        """The samples of ``span`` written so far, read from the file (a copy): for a track still growing."""
+        start, stop, step = span.indices(self._length)
+        if step != 1:
+            raise ValueError("a spool is read in runs of samples")
+        if stop <= start:
+            return np.zeros(0, np.float32)
+        with self._lock:
+            self._file.flush()
+            data = os.pread(self._file.fileno(), (stop - start) * 4, start * 4)
+        return np.frombuffer(data, "<f4").astype(np.float32)
 
     def __enter__(self) -> SampleSpool:
         return self
@@ -225,18 +239,20 @@ class SampleSpool:
     def append(self, samples: np.ndarray) -> None:
         """Add samples (converted to little-endian float32) at the end of the track."""
         data = np.ascontiguousarray(samples, dtype="<f4")
-        try:
-            self._file.write(data)
-        except OSError as error:
-            raise OutputError(f"cannot write the sound track to a temporary file ({error.strerror}); free some "
-                              "disk space or set TMPDIR to another folder") from None
-        self._length += len(data)
+        with self._lock:
+            try:
+                self._file.write(data)
+            except OSError as error:
+                raise OutputError(f"cannot write the sound track to a temporary file ({error.strerror}); free "
+                                  "some disk space or set TMPDIR to another folder") from None
+            self._length += len(data)
 
     def samples(self) -> np.ndarray:
         """The whole track as a read-only (N,) float32 array mapped from the file (no copy in memory)."""
         if self._length == 0:
             return np.zeros(0, np.float32)
-        self._file.flush()
+        with self._lock:
+            self._file.flush()
         # The mapping holds its own handle on the file, so the spool may be closed and the array lives on.
         mapped = mmap.mmap(self._file.fileno(), self._length * 4, access=mmap.ACCESS_READ)
         return np.frombuffer(mapped, "<f4")

@@ -61,7 +61,7 @@ __all__ = [
     "Settings", "TimingRules", "LifeSettings", "Face", "Video", "EMOTIONS",
     "read_face", "phone_photo_kind", "fit_face", "expression_pool",
     "voices", "list_voices", "voice_groups", "fetch_weights", "record_pool", "check_pool",
-    "speak", "speak_stream", "pad_speech", "lead_for", "speak_padded", "animate", "idle_timeline",
+    "voice_of", "speak", "speak_stream", "pad_speech", "lead_for", "speak_padded", "animate", "idle_timeline",
     "frames", "offsets", "say", "video_of", "replay", "load_timeline",
     "shift", "shift_spans", "concat", "with_mouth", "since", "first_change_s",
     "write_exports", "items_json", "reading_line", "decode_text", "save_mask", "save_preview",
@@ -245,8 +245,8 @@ def fit_face(image: np.ndarray, name: str = "the image", mask_path: str | os.Pat
 
 
 @functools.lru_cache(maxsize=4)
-def _voice(name: str):
-    # Loading the neural voice takes a few tenths of a second: do it once per process.
+def voice_of(name: str):
+    """The voice called ``name``, loaded once per process (the neural voice takes a few tenths of a second)."""
     return get_voice(name)
 
 
@@ -268,12 +268,12 @@ def speak(text: str, voice: str = DEFAULT_VOICE, rate: float = 1.0) -> Speech:
     the lips, so the two can never disagree.
     """
     items = to_items(text)
-    return _voice(voice).speak(items, rate=rate)
+    return voice_of(voice).speak(items, rate=rate)
 
 
 def speak_stream(text: str, voice: str = DEFAULT_VOICE, rate: float = 1.0) -> Iterator[Speech]:
     """Like :func:`speak`, clause by clause (the pieces play back to back), so playback can start sooner."""
-    return speak_clauses(_voice(voice), to_items(text), rate)
+    return speak_clauses(voice_of(voice), to_items(text), rate)
 
 
 def pad_speech(speech: Speech, lead_s: float = VIDEO_LEAD_S, tail_s: float = TAIL_S) -> Speech:
@@ -320,7 +320,7 @@ def speak_padded(text: str, voice: str = DEFAULT_VOICE, rate: float = 1.0, lead_
         the same samples and the same spans.
     """
     items = to_items(text)  # as speak(): the text is checked before the voice is loaded
-    spoken = _voice(voice)
+    spoken = voice_of(voice)
     sample_rate = spoken.sample_rate
     lead, tail = round(lead_s * sample_rate), round(tail_s * sample_rate)
     with SampleSpool() as spool:

@@ -27,14 +27,16 @@ class FolderSink:
     The WAV holds 16-bit mono PCM at the voice's rate, cut or padded with
     silence to ``total_samples``, so it lasts exactly as long as the frames;
     it is written in chunks, and a track mapped from a spool is released
-    behind the reader, so memory does not grow with its length.
+    behind the reader, so memory does not grow with its length. ``frames``
+    is set to the frame count before :meth:`finish`.
     """
 
-    def __init__(self, folder: Path, samples: np.ndarray, total_samples: int, sample_rate: int) -> None:
+    def __init__(self, folder: Path, samples: np.ndarray, fps: int, sample_rate: int) -> None:
         self._folder = folder
         self._samples = samples
-        self._total = total_samples
+        self._fps = fps
         self._rate = sample_rate
+        self.frames = 0
 
     def __enter__(self) -> FolderSink:
         return self
@@ -53,12 +55,13 @@ class FolderSink:
         """Write the sound track (not after an interruption: the folder is thrown away)."""
         if not complete:
             return
+        total = round(self.frames * self._rate / self._fps)
         with wave.open(str(self._folder / SOUND_NAME), "wb") as sound:
             sound.setnchannels(1)
             sound.setsampwidth(2)
             sound.setframerate(self._rate)
-            for start in range(0, self._total, _WAV_CHUNK):
-                chunk = np.zeros(min(_WAV_CHUNK, self._total - start), np.float32)
+            for start in range(0, total, _WAV_CHUNK):
+                chunk = np.zeros(min(_WAV_CHUNK, total - start), np.float32)
                 piece = self._samples[start:start + len(chunk)]
                 chunk[:len(piece)] = piece
                 sound.writeframes((np.clip(chunk, -1.0, 1.0) * 32767.0).round().astype("<i2").tobytes())

@@ -16,6 +16,7 @@ from collections.abc import Iterable
 from fractions import Fraction
 from pathlib import Path
 from queue import Full, Queue
+from typing import Protocol
 
 import av
 import av.filter
@@ -25,11 +26,19 @@ from tqdm import tqdm
 from imagetalk.files import atomic_folder, atomic_path, release_pages
 from imagetalk.media.formats import FOLDER, FORMATS, Format, Output, check_video_output
 
-__all__ = ["frame_count", "write_mp4", "write_video"]
+__all__ = ["frame_count", "write_mp4", "write_stream", "write_video"]
 
 _AAC_FRAME = 1024  # samples per sound chunk handed to the encoder (an AAC frame; PyAV re-frames for others)
 _QUEUE_FRAMES = 8  # frames waiting for the encoder: enough to overlap, few enough to stay small
 _QUEUE_BYTES = 24 * 1024 * 1024  # ... and at most about this much of them
+
+
+class Track(Protocol):
+    """A sound track to encode: a float32 array, or one still growing (read only behind the frames)."""
+
+    def __len__(self) -> int: ...
+
+    def __getitem__(self, span: slice, /) -> np.ndarray: ...
 
 
 def frame_count(duration_s: float, fps: int) -> int:
@@ -85,37 +94,72 @@ def write_mp4(path: str | os.PathLike[str], frames: Iterable[np.ndarray], n_fram
     return _write(Output(Path(path), FORMATS[".mp4"]), frames, n_frames, fps, audio, sample_rate, progress)
 
 
-def _write(output: Output, frames: Iterable[np.ndarray], n_frames: int, fps: int, audio: np.ndarray,
-           sample_rate: int, progress: bool) -> Path:
+def write_stream(path: str | os.PathLike[str], frames: Iterable[np.ndarray], fps: int, track: Track,
+                 sample_rate: int, progress: bool = False, expected_frames: int | None = None) -> Path:
+    """:func:`write_video` while the sound is still being made: the frame count is known only at the end.
+
+    Parameters
+    ----------
+    path : path-like
+        As for :func:`write_video` (checked before the first frame is taken).
+    frames : iterable of (H, W, 3) uint8 arrays
+        The frames, however many there turn out to be.
+    fps : int
+        Frames per second.
+    track : Track
+        The sound: sliced (``track[a:b]``) as the frames go, so when a frame is
+        yielded the samples up to its end must be in it; once the frames are
+        exhausted, it holds the whole sound, cut or padded with silence to the
+        frames' length as :func:`write_video` does.
+    sample_rate : int
+        Audio samples per second.
+    progress : bool
+        Show a progress bar on standard error.
+    expected_frames : int, optional
+        A guess of the frame count, for the progress bar only.
+
+    Returns
+    -------
+    Path
+        What was written.
+    """
+    return _write(check_video_output(path), frames, None, fps, track, sample_rate, progress, expected_frames)
+
+
+def _write(output: Output, frames: Iterable[np.ndarray], n_frames: int | None, fps: int, audio: Track,
+           sample_rate: int, progress: bool, expected_frames: int | None = None) -> Path:
     # No padded copy of the whole track: chunks are cut from it, and silence fills out the last ones.
-    samples = np.asarray(audio, dtype=np.float32)
-    total_samples = round(n_frames * sample_rate / fps)
+    samples = np.asarray(audio, dtype=np.float32) if isinstance(audio, np.ndarray) else audio
     if output.format is FOLDER:
         from imagetalk.media.frames import FolderSink
 
         with atomic_folder(output.path) as temp:
-            _encode(FolderSink(temp, samples, total_samples, sample_rate), frames, n_frames, progress)
+            _encode(FolderSink(temp, samples, fps, sample_rate), frames, n_frames, progress, expected_frames)
     else:
         with atomic_path(output.path) as temp:
-            sink = _ContainerSink(temp, output.format, fps, n_frames, samples, total_samples, sample_rate)
-            _encode(sink, frames, n_frames, progress)
+            sink = _ContainerSink(temp, output.format, fps, samples, sample_rate, n_frames)
+            _encode(sink, frames, n_frames, progress, expected_frames)
     return output.path
 
 
-def _encode(sink, frames: Iterable[np.ndarray], n_frames: int, progress: bool) -> None:
+def _encode(sink, frames: Iterable[np.ndarray], n_frames: int | None, progress: bool,
+            expected_frames: int | None = None) -> None:
     """Render (the caller's iterator) on this thread while a second thread encodes (``sink.add``).
 
     A bounded queue keeps at most a few frames in memory, so a long job streams
     instead of piling up; the encoders (libx264, libvpx, zlib) release the GIL,
     so the two overlap. The sound is encoded alongside the frames (see
     :class:`_Sound`), so neither its packets nor, for a track mapped from a
-    file, its samples pile up.
+    file, its samples pile up. With ``n_frames`` ``None`` the frames are as
+    many as the iterator gives (:func:`write_stream`).
     """
     queue: Queue[np.ndarray | None] = Queue(maxsize=_QUEUE_FRAMES)  # re-bounded by bytes at the first frame
     failure: list[BaseException] = []
+    exhausted = threading.Event()  # set once every frame is in the queue: the file may then be finished
     with sink:
-        encoder = threading.Thread(target=_encode_video, args=(sink, queue, n_frames, failure), daemon=True)
-        bar = tqdm(total=n_frames, unit="frame", desc="rendering", disable=not progress, leave=False)
+        encoder = threading.Thread(target=_encode_video, args=(sink, queue, exhausted, failure), daemon=True)
+        bar = tqdm(total=n_frames or expected_frames, unit="frame", desc="rendering", disable=not progress,
+                   leave=False)
         written = 0
         try:
             encoder.start()
@@ -133,12 +177,16 @@ def _encode(sink, frames: Iterable[np.ndarray], n_frames: int, progress: bool) -
                     break
                 written += 1
                 bar.update(1)
+            else:
+                if n_frames is None or written == n_frames:
+                    sink.frames = written
+                    exhausted.set()
         finally:
             _finish(queue, encoder)
             bar.close()
         if failure:
             raise failure[0]
-        if written != n_frames:
+        if n_frames is not None and written != n_frames:
             raise RuntimeError(f"expected {n_frames} frames, got {written}")
 
 
@@ -146,7 +194,9 @@ class _Sound:
     """The sound stream (AAC, Opus ...), encoded and muxed a little at a time, in step with the video.
 
     Exactly ``total`` samples are encoded: the track, cut or padded with
-    silence to the video's length, in chunks of 1024 samples from sample 0, so
+    silence to the video's length (``total`` is set at :meth:`finish` when
+    the track is still growing, so until then only samples already in it are
+    read), in chunks of 1024 samples from sample 0, so
     the packets are the same however the work is spread over time. Muxing them
     as the video goes keeps the file interleaved and no packet list in memory;
     reading the track in order and releasing what has been read keeps a track
@@ -156,25 +206,28 @@ class _Sound:
 
     _RELEASE = 64 * _AAC_FRAME  # give back read pages about every 256 kB of samples
 
-    def __init__(self, container, codec: str, samples: np.ndarray, total: int, sample_rate: int,
-                 file_rate: int | None) -> None:
+    def __init__(self, container, codec: str, samples: Track, sample_rate: int, file_rate: int | None) -> None:
         # PyAV converts to the encoder's sample format, rate and frame size (one resampler per stream).
         self._stream = container.add_stream(codec, rate=file_rate or sample_rate, layout="mono")
         self._container = container
         self._samples = samples
-        self._total = total
+        self.total: int | None = None
         self.sample_rate = sample_rate
         self._next = 0  # first sample not yet encoded
         self._released = 0
 
     def encode_until(self, stop: int) -> None:
         """Encode and mux every whole chunk of samples before ``stop`` (everything left at ``total``)."""
-        stop = min(stop, self._total)
-        while self._next < stop and (self._next + _AAC_FRAME <= stop or stop == self._total):
+        total = self.total
+        if total is not None:
+            stop = min(stop, total)
+        while self._next < stop and (self._next + _AAC_FRAME <= stop or stop == total):
             start = self._next
-            size = min(_AAC_FRAME, self._total - start)
+            size = _AAC_FRAME if total is None else min(_AAC_FRAME, total - start)
             chunk = self._samples[start:start + size]
             if len(chunk) < size:
+                if total is None:
+                    raise RuntimeError(f"the sound up to sample {start + size} was not made before its frame")
                 chunk = np.concatenate([chunk, np.zeros(size - len(chunk), np.float32)])
             frame = av.AudioFrame.from_ndarray(np.ascontiguousarray(chunk)[None, :], format="flt", layout="mono")
             frame.sample_rate = self.sample_rate
@@ -186,9 +239,10 @@ class _Sound:
                 release_pages(self._samples, self._next)
                 self._released = self._next
 
-    def finish(self) -> None:
-        """Encode what is left and flush the encoder."""
-        self.encode_until(self._total)
+    def finish(self, total: int) -> None:
+        """Encode what is left of ``total`` samples and flush the encoder."""
+        self.total = total
+        self.encode_until(total)
         self._container.mux(self._stream.encode(None))
         release_pages(self._samples, len(self._samples))
 
@@ -207,13 +261,13 @@ def _finish(queue: Queue, encoder: threading.Thread) -> None:
     encoder.join()
 
 
-def _encode_video(sink, queue: Queue, n_frames: int, failure: list[BaseException]) -> None:
+def _encode_video(sink, queue: Queue, exhausted: threading.Event, failure: list[BaseException]) -> None:
     try:
         index = 0
         while (rgb := queue.get()) is not None:
             sink.add(index, rgb)
             index += 1
-        sink.finish(complete=index == n_frames)
+        sink.finish(complete=exhausted.is_set())
     except BaseException as error:  # handed to the rendering thread, which re-raises it
         failure.append(error)
         # Drain so the producer is never left blocked on a full queue.
@@ -225,20 +279,22 @@ class _ContainerSink:
     """One file through FFmpeg: the video stream made at the first frame (its size), the sound in step.
 
     A format with ``max_fps`` below the video's keeps evenly spaced frames; a
-    GIF's frames go through :class:`_Palette` first.
+    GIF's frames go through :class:`_Palette` first. ``frames`` is set to the
+    frame count before :meth:`finish`: the sound is cut or padded to it.
     """
 
-    def __init__(self, path: Path, fmt: Format, fps: int, n_frames: int, samples: np.ndarray, total_samples: int,
-                 sample_rate: int) -> None:
+    def __init__(self, path: Path, fmt: Format, fps: int, samples: Track, sample_rate: int,
+                 n_frames: int | None = None) -> None:
         self._format = fmt
         self._fps = fps
         self._out_fps = min(fps, fmt.max_fps or fps)
-        self._n_out = frame_count(n_frames / fps, self._out_fps)
+        self.frames = 0
         self._container = av.open(str(path), mode="w", format=fmt.container)
         self._sound = None
         if fmt.audio_codec:
-            self._sound = _Sound(self._container, fmt.audio_codec, samples, total_samples, sample_rate,
-                                 fmt.audio_rate)
+            self._sound = _Sound(self._container, fmt.audio_codec, samples, sample_rate, fmt.audio_rate)
+            if n_frames is not None:  # known in advance: the sound is padded as it goes
+                self._sound.total = round(n_frames * sample_rate / fps)
         self._video = None
         self._palette: _Palette | None = None
         self._written = 0  # frames in the file
@@ -264,8 +320,9 @@ class _ContainerSink:
         """Encode frame ``index`` (0-based, at the video's rate) and the sound up to its end."""
         if self._video is None:
             self._open(rgb)
-        # The frames kept at a lower rate: the one showing at each output frame's start.
-        if self._written < self._n_out and index == self._written * self._fps // self._out_fps:
+        # The frames kept at a lower rate: the one showing at each output frame's start (so of n frames,
+        # ceil(n * out_fps / fps) are kept: frame_count of the same length at the lower rate).
+        if index == self._written * self._fps // self._out_fps:
             frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
             frame.pts = self._written
             frame.time_base = Fraction(1, self._out_fps)
@@ -283,7 +340,7 @@ class _ContainerSink:
                 self._container.mux(self._video.encode(out))
             self._container.mux(self._video.encode(None))
         if complete and self._sound is not None:
-            self._sound.finish()
+            self._sound.finish(round(self.frames * self._sound.sample_rate / self._fps))
 
 
 class _Palette:

@@ -126,6 +126,8 @@ class FaceRenderer:
             self._eyes.append(Eye(self._src, self._neutral, upper, lower, brows[index] if index < len(brows) else (),
                                   self._scale, neutral_out, iris))
         self.last_box: tuple[int, int, int, int] | None = None
+        self._asked: tuple | None = None  # what the last frame was drawn from ...
+        self._still: np.ndarray | None = None  # ... and a copy of it, once it was asked for twice in a row
         self._painted: tuple[int, int, int, int] | None = None  # what the eyes painted outside the warp's box
         self.opening = 0.0
 
@@ -175,6 +177,10 @@ class FaceRenderer:
             Outside :attr:`last_box` bit-identical to :attr:`base`.
         """
         v = np.asarray(vertices_px, np.float64).reshape(-1, 2)
+        asked = (v, float(tongue_forward), tuple(map(float, gaze_deg)), depth_px)
+        repeated = out is None and self._asked is not None and _same(self._asked, asked)
+        if repeated and self._still is not None:
+            return self._still.copy()  # nothing moved (a pause of a still head): copying beats drawing 20x
         vo = self.to_output(v)
         v = v - self._origin  # the mouth's and eyes' coordinates (see __init__)
         if incremental and out is not None and self._painted is not None:
@@ -189,9 +195,20 @@ class FaceRenderer:
             painted = _union(painted, eye.paint(frame, v, vo, gaze_deg))
         self._painted = painted
         self.last_box = _union(box, painted)
+        # A frame is kept (a copy: the caller may draw on its own) only once it repeats, so that moving frames
+        # cost no copy and a still stretch costs one drawing more than it needs.
+        self._still = frame.copy() if repeated else None
+        self._asked = tuple(x.copy() if isinstance(x, np.ndarray) else x for x in asked) if out is None else None
         return frame
 
     # ----------------------------------------------------------------- per frame
+
+
+def _same(a: tuple, b: tuple) -> bool:
+    """Whether two renders' inputs (vertices, tongue, gaze, depth or None) are equal, element by element."""
+    return all(x is y or (isinstance(x, np.ndarray) and isinstance(y, np.ndarray) and np.array_equal(x, y))
+               or (not isinstance(x, np.ndarray) and not isinstance(y, np.ndarray) and x == y)
+               for x, y in zip(a, b, strict=True))
 
 
 def _union(a: tuple[int, int, int, int] | None, b: tuple[int, int, int, int] | None,
