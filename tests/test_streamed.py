@@ -7,9 +7,11 @@ The default (neural) voice is the one that speaks clause by clause, so it is the
 from __future__ import annotations
 
 import logging
+import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -99,3 +101,20 @@ def test_sound_and_picture_end_within_a_frame_at_every_length(tmp_path, astronau
     picture_s, sound_s, frame_s = _ends(out)
     assert abs(picture_s - sound_s) < frame_s, (picture_s, sound_s)
     assert [p.name for p in tmp_path.iterdir()] == ["out.mp4"]
+
+
+def test_stopping_while_the_voice_still_speaks_leaves_nothing(tmp_path, astronaut_png):
+    out = tmp_path / "out.mp4"
+    process = subprocess.Popen([sys.executable, "-m", "imagetalk.cli", "say", str(astronaut_png), _TEXT * 6, "-o",
+                                str(out), "--size", "96", "--quiet"], stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and process.poll() is None:
+        parts = list(tmp_path.glob(".out.*.part.mp4"))
+        if parts and parts[0].stat().st_size > 0:  # frames are being written while the voice goes on
+            break
+        time.sleep(0.02)
+    process.send_signal(signal.SIGTERM)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 130, err
+    assert err.strip().splitlines() == ["imagetalk: interrupted; no output was written"], err
+    assert list(tmp_path.iterdir()) == []

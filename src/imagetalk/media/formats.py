@@ -62,7 +62,11 @@ class Format:
     warning: str = ""
 
 
-_X264 = {"crf": "18", "preset": "veryfast"}
+#: crf 18 at ``veryfast``: measured against ``ultrafast`` (the floor) on 300 drawn 512 px frames, ultrafast takes a
+#: quarter less CPU but makes files 5.5 times the size; ``superfast`` 3.4 times, for a tenth less. The drawing
+#: takes a core of its own (and the voice one while it speaks), so x264 gets the others: with one thread on
+#: two cores it spent a tenth less CPU a frame than with its own choice of three (docs/performance.md).
+_X264 = {"crf": "18", "preset": "veryfast", "threads": str(max(1, (os.cpu_count() or 2) - 1))}
 
 #: Every format that can be written, by the end of the output's name.
 FORMATS: dict[str, Format] = {f.suffix: f for f in (
