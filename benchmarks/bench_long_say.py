@@ -110,15 +110,20 @@ def stages(face_path: Path, text: str, args: argparse.Namespace) -> tuple[dict[s
     times = [index / video.fps for index in range(video.n_frames)]
     poses = clock("pose", lambda: [view.pose(video.timeline, t) for t in times])
     kept: list[np.ndarray] = []
+    boxes: list[float] = []  # the share of each frame that was drawn (the rest is the still picture)
+    width, height = view.size_px
 
     def draw() -> None:
         for index, (vertices, t) in enumerate(zip(poses, times, strict=True)):
             frame = view.render(vertices, view.tongue(video.timeline, t), view.gaze(video.timeline, t),
                                 view.depth(video.timeline, t))
+            box = view.renderer.last_box
+            boxes.append(0.0 if box is None else (box[2] - box[0]) * (box[3] - box[1]) / (width * height))
             if index < 300:
                 kept.append(frame.copy())
 
     clock("draw", draw)
+    timed["drawn share of each frame (mean)"] = float(np.mean(boxes))
     clock("frame_at (pose and draw)", lambda: [view.frame(video.timeline, t) for t in times])
     # bench_render's figure: the same face at the same size, drawn incrementally into one buffer.
     renderer = make_renderer(face, view.size_px if face.image.shape[1::-1] != tuple(view.size_px) else None)
@@ -262,6 +267,9 @@ def main() -> None:
     print("-" * 62)
     print(f"{'start-up (import, fresh process)':34} {startup_s():8.2f}")
     for name, seconds in timed.items():
+        if name.startswith("drawn share"):
+            print(f"{name:34} {seconds:8.0%}")
+            continue
         per_frame = f"{seconds * 1000 / frames:9.2f}" if name in ("pose", "draw") or "frame" in name else ""
         print(f"{name:34} {seconds:8.2f} {seconds / audio_s:8.3f} {per_frame}")
     ratio = timed["frame_at (pose and draw)"] / timed["bench_render figure"]

@@ -11,7 +11,7 @@ samples over clause by clause (long texts, in little memory).
 
 from imagetalk.speech._util import Joined, join_into, join_speech
 from imagetalk.speech.catalogue import ListedVoice, VoiceGroup, voice_groups
-from imagetalk.speech.neural import ensure_neural_weights
+from imagetalk.speech.neural import ensure_neural_weights, set_neural_threads
 from imagetalk.speech.pinyin import baker_phones, base_syllables, toned_syllables
 from imagetalk.speech.pool import PoolReport, build_pool, check_pool
 from imagetalk.speech.registry import (
@@ -52,6 +52,7 @@ __all__ = [
     "join_into",
     "Joined",
     "ensure_neural_weights",
+    "set_neural_threads",
     "fetch_weights",
     "build_pool",
     "check_pool",

@@ -120,6 +120,8 @@ class _Engine:
     """
 
     _instance: _Engine | None = None
+    #: Threads of the engine made next (None: the cores, at most 4); see neural.set_neural_threads.
+    threads: int | None = None
 
     def __init__(self, wheel: Path, threads: int | None = None) -> None:
         from ai_edge_litert.interpreter import Interpreter
@@ -162,7 +164,7 @@ class _Engine:
     def get(cls, fetch: Callable[[], Path]) -> _Engine:
         """The one engine (call with ``_ENGINE_LOCK`` held); on first use ``fetch()`` gives the wheel."""
         if cls._instance is None:
-            cls._instance = cls(fetch())
+            cls._instance = cls(fetch(), cls.threads)
         return cls._instance
 
     def mel(self, tokens: Sequence[str], speed: float) -> tuple[np.ndarray, np.ndarray]:
