@@ -220,7 +220,7 @@ def _eyes(poser: Poser, timeline: Timeline, time_s: float, weights: dict[str, fl
             if name in turns:
                 x, y = x + weight * turns[name][0], y + weight * turns[name][1]
     max_x, max_y = GAZE_MAX_DEG
-    return float(np.clip(x, -max_x, max_x)), float(np.clip(y, -max_y, max_y))
+    return float(min(max(x, -max_x), max_x)), float(min(max(y, -max_y), max_y))
 
 
 def pose_at(poser: Poser, timeline: Timeline, time_s: float) -> np.ndarray:

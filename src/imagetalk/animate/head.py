@@ -97,8 +97,9 @@ def _neighbours(head: Sequence[HeadKey], time_s: float) -> tuple[HeadKey, HeadKe
     """The evenly sampled curve's keys on either side of ``time_s``, and how far it is from the first to the
     second (held at the ends)."""
     position = (time_s - head[0].time_s) * HEAD_SAMPLE_HZ
-    index = int(np.clip(math.floor(position), 0, len(head) - 1))
-    fraction = float(np.clip(position - index, 0.0, 1.0))
+    # Plain min and max: np.clip on one number costs ten times as much, and this runs four times a frame.
+    index = min(max(math.floor(position), 0), len(head) - 1)
+    fraction = float(min(max(position - index, 0.0), 1.0))
     return head[index], head[min(index + 1, len(head) - 1)], fraction
 
 
