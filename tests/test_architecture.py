@@ -23,7 +23,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "imagetalk"
 STAGES = {"text", "speech", "animate", "face", "render", "media"}
 SHARED = {"types", "errors", "files", "options"}
-COMPOSITION = {"pipeline", "view", "framing", "settings", "recorded", "streamed"}
+COMPOSITION = {"pipeline", "view", "framing", "settings", "recorded", "streamed", "footprint"}
 FRONT_ENDS = {"cli", "live", "web"}
 #: The CLI starts the other front ends (``imagetalk play``, ``imagetalk serve``).
 LAUNCHES = {"cli": {"live", "web"}}

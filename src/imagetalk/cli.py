@@ -284,12 +284,11 @@ def _video_output(path: str, *inputs: str | None) -> str:
 
 def _run_say(args: argparse.Namespace, image_path: str, text: str | None, face_args: argparse.Namespace | None
              ) -> int:
-    from imagetalk import pipeline, streamed
+    from imagetalk import footprint, pipeline, streamed
 
     output = _video_output(args.output or "out.mp4", image_path, getattr(args, "mask", None))
-    for extra in (args.timeline, args.visemes, args.params):
-        if extra:
-            _check_output(extra, image_path)
+    for extra in filter(None, (args.timeline, args.visemes, args.params)):
+        _check_output(extra, image_path)
     settings = _settings(args)
     saved = getattr(args, "from_timeline", None)
     timeline = pipeline.load_timeline(saved) if saved else None
@@ -301,6 +300,7 @@ def _run_say(args: argparse.Namespace, image_path: str, text: str | None, face_a
                                  face_args.face)
     else:
         face = pipeline.fit_face(pipeline.read_face(image_path)[0], image_path)
+    footprint.release_face_models()  # this process fits no other face (issue 21: the memory it keeps)
     if args.voice is None and face.mask.voice:  # the voice chosen for this face with 'fit --voice'
         settings = dataclasses.replace(settings, voice=face.mask.voice)
     audio = getattr(args, "audio", None)

@@ -3,12 +3,14 @@
 Shared by every stage that writes (like :mod:`imagetalk.types` and
 :mod:`imagetalk.errors`, it imports nothing of ours). Also here: a sound track
 kept in a nameless temporary file instead of memory (:class:`SampleSpool`), so
-a long job's memory does not grow with its length.
+a long job's memory does not grow with its length, and :func:`return_freed_memory`.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import gc
 import json
 import mmap
 import os
@@ -291,3 +293,16 @@ def release_pages(array: np.ndarray, stop: int) -> None:
     end -= end % mmap.PAGESIZE  # whole pages only: the page under the reader's position is still in use
     if end > 0:
         mapped.madvise(mmap.MADV_DONTNEED, 0, end)
+
+
+def return_freed_memory() -> None:
+    """Collect garbage, then ask glibc to give the heap's free pages back to the system (elsewhere: only the first).
+
+    glibc keeps freed memory for the process's next allocations, so a big temporary (a LiteRT model's
+    weights as they are packed on its first run, say) stays in the resident memory after it is freed;
+    ``malloc_trim(0)`` returns the free pages of every arena. Takes a few milliseconds; nothing changes
+    but the memory's footprint.
+    """
+    gc.collect()
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL("libc.so.6").malloc_trim(0)

@@ -26,7 +26,7 @@ from imagetalk.face.generic import load_talk_mask
 from imagetalk.face.landmarks import _quiet_stderr, _read_model
 from imagetalk.types import FittedMask, Iris, TalkMask
 
-__all__ = ["find_irises", "with_irises", "eye_outline", "EYES", "RADIUS_RANGE"]
+__all__ = ["find_irises", "with_irises", "eye_outline", "release_model", "EYES", "RADIUS_RANGE"]
 
 #: The mask's eye groups, in the order of ``FittedMask.irises``.
 EYES = ("right_eye", "left_eye")
@@ -61,6 +61,13 @@ def _model():
             it.allocate_tensors()
         _interpreter = it
     return _interpreter
+
+
+def release_model() -> None:
+    """Drop the iris interpreter; the next use loads it again (a few milliseconds)."""
+    global _interpreter
+    with _lock:
+        _interpreter = None
 
 
 def eye_outline(mask: FittedMask, name: str, generic: TalkMask | None = None

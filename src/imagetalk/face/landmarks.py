@@ -46,7 +46,7 @@ from imagetalk.face.prepare import _map_back, _to_rgb, _variants
 from imagetalk.face.search import order_faces
 from imagetalk.types import FaceLandmarks
 
-__all__ = ["find_faces", "FaceMeshModels", "Detection", "get_models"]
+__all__ = ["find_faces", "FaceMeshModels", "Detection", "get_models", "release_models"]
 
 NUM_LANDMARKS = 468
 LANDMARK_INPUT = 192
@@ -372,6 +372,16 @@ def get_models() -> FaceMeshModels:
         if _models is None:
             _models = FaceMeshModels()
         return _models
+
+
+def release_models() -> None:
+    """Drop the shared :class:`FaceMeshModels` (their interpreters); the next :func:`find_faces` loads them again.
+
+    For a process that will not look for faces again, e.g. ``imagetalk say`` once the mask is fitted.
+    """
+    global _models
+    with _models_lock:
+        _models = None
 
 
 def find_faces(image_rgb: np.ndarray) -> tuple[FaceLandmarks, ...]:

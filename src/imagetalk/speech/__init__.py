@@ -30,6 +30,7 @@ from imagetalk.speech.registry import (
     voice_names,
     voices,
 )
+from imagetalk.speech.release import release_voices
 
 __all__ = [
     "DEFAULT_VOICE",
@@ -48,6 +49,7 @@ __all__ = [
     "ListedVoice",
     "speak_clauses",
     "speak_into",
+    "release_voices",
     "join_speech",
     "join_into",
     "Joined",

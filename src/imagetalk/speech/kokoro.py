@@ -64,7 +64,14 @@ from imagetalk.speech.pinyin import parse_spoken
 from imagetalk.types import Item, Pause, Speech, Syllable
 
 __all__ = ["KokoroVoice", "KokoroVoiceInfo", "KOKORO_VOICES", "KOKORO_LICENCE", "syllable_phonemes",
-           "kokoro_installed", "soft_limit", "voiced_bounds", "clause_end_symbol"]
+           "kokoro_installed", "soft_limit", "voiced_bounds", "clause_end_symbol", "release_engine"]
+
+def release_engine() -> None:
+    """Drop the onnxruntime session; the next use of a Kokoro voice loads it again (see
+    :func:`imagetalk.speech.release_voices`)."""
+    with ENGINE_LOCK:
+        KokoroEngine._instance = None
+
 
 KOKORO_LICENCE = ("Apache-2.0 (Kokoro-82M v1.0 weights and voices, hexgrad; int8 ONNX export by kokoro-onnx, MIT; "
                   "misaki, Apache-2.0)")

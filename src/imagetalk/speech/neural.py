@@ -53,6 +53,7 @@ from pathlib import Path
 import numpy as np
 
 from imagetalk.errors import TextInputError, VoiceError
+from imagetalk.files import return_freed_memory
 from imagetalk.speech._util import (
     at_loudness,
     check_items,
@@ -177,6 +178,38 @@ def _engine() -> _Engine:
     return _Engine.get(ensure_neural_weights)
 
 
+#: Whether the engine's first runs have been followed by :func:`return_freed_memory` (see :func:`_settle`).
+_settled = False
+
+
+def _settle() -> None:
+    """Once per engine, after its first piece: give back the heap its interpreters' first runs freed.
+
+    On its first run each interpreter's XNNPACK delegate packs the model's weights (the acoustic model's
+    int8 ones unpacked to float); the scratch of that packing, about 50 MB, is freed but glibc would
+    keep it in the process for good.
+    """
+    global _settled
+    with _ENGINE_LOCK:
+        if _settled or _Engine._instance is None:
+            return
+        _settled = True
+    return_freed_memory()
+
+
+def release_engine() -> None:
+    """Drop the interpreters (about 140 MB once they have run); the next use of the voice loads them again.
+
+    For a process that has said all it will say (``imagetalk say`` before it draws the frames). Call it
+    only once no piece is being made: a stream still running would load the engine again.
+    """
+    global _settled
+    with _ENGINE_LOCK:
+        _Engine._instance = None
+        _settled = False
+    return_freed_memory()
+
+
 # ----------------------------------------------------------------------------- the voice
 
 
@@ -292,6 +325,8 @@ class NeuralVoice:
                 pauses = items[a + n_syl : b] if k == len(pieces) - 1 else ()  # the clause's pauses go last
                 yield from self._speak_piece(syllables[p:q], phones[a + p : a + q], word_of[p:q], rate, pauses,
                                              split=first)
+                if first:  # every interpreter has run now
+                    _settle()
                 first = False
 
     def _speak_piece(self, syllables: list[Syllable], phones: list[tuple[str, ...]], word_of: list[int],

@@ -1,0 +1,38 @@
+"""A one-shot process's memory: letting go of the models each step is done with (issue 21).
+
+``imagetalk say`` fits the face once and speaks once, then draws every frame. The face models and the
+voice's would otherwise stay resident through the whole rendering (the voice alone about 140 MB once it
+has run); each can be dropped as soon as its step is over. Dropping changes no output: a model used
+again is loaded again, as on first use. The measurements are in ``docs/performance.md``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from imagetalk.files import return_freed_memory
+
+__all__ = ["release_face_models", "release_voices", "return_freed_memory"]
+
+
+def release_face_models() -> None:
+    """Drop the face detectors', face mesh's and iris model's interpreters, if loaded, and give the memory back.
+
+    For after the fit, in a process that will not fit another face.
+    """
+    landmarks, iris = sys.modules.get("imagetalk.face.landmarks"), sys.modules.get("imagetalk.face.iris")
+    if landmarks is not None:
+        landmarks.release_models()
+    if iris is not None:
+        iris.release_model()
+    return_freed_memory()
+
+
+def release_voices() -> None:
+    """Drop every loaded voice model and give its memory back (:func:`imagetalk.speech.release_voices`).
+
+    For once the speech is made, in a process that will not speak again; never while a voice is speaking.
+    """
+    from imagetalk.speech import release_voices as release
+
+    release()
