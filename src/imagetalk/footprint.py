@@ -12,7 +12,7 @@ import sys
 
 from imagetalk.files import return_freed_memory
 
-__all__ = ["release_face_models", "release_voices", "return_freed_memory"]
+__all__ = ["release_face_models", "release_speech_models", "return_freed_memory"]
 
 
 def release_face_models() -> None:
@@ -28,11 +28,16 @@ def release_face_models() -> None:
     return_freed_memory()
 
 
-def release_voices() -> None:
-    """Drop every loaded voice model and give its memory back (:func:`imagetalk.speech.release_voices`).
+def release_speech_models() -> None:
+    """Drop the text front end's polyphone model and every loaded voice model, and give the memory back.
 
     For once the speech is made, in a process that will not speak again; never while a voice is speaking.
+    The voice's interpreters hold about 140 MB once they have run, g2pM's tables 11 MB
+    (:func:`imagetalk.speech.release_voices`, :func:`imagetalk.text.g2pm.polyphone_model`).
     """
-    from imagetalk.speech import release_voices as release
+    g2pm = sys.modules.get("imagetalk.text.g2pm")
+    if g2pm is not None:
+        g2pm.polyphone_model.cache_clear()
+    from imagetalk.speech import release_voices
 
-    release()
+    release_voices()
