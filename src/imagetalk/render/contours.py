@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from numba import njit
+
+from imagetalk.render._numba import njit
 
 __all__: list[str] = []
 

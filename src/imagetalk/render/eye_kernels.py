@@ -8,8 +8,8 @@ The web page's ``web/static/eyes.js`` repeats these formulas; a change here is a
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from imagetalk.render._numba import njit
 from imagetalk.render.contours import _overlap, _sample
 
 __all__: list[str] = []

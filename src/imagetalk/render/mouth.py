@@ -23,8 +23,8 @@ from collections.abc import Sequence
 
 import cv2
 import numpy as np
-from numba import njit
 
+from imagetalk.render._numba import njit
 from imagetalk.render.contours import _between, _lines, _poly_mask, _run, _sample
 from imagetalk.render.mouth_inputs import CarriedInterior, MouthColours, MouthColumns, mouth_colours, shown_cavity
 

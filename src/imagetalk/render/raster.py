@@ -17,7 +17,8 @@ convention), so the pixel at row ``y``, column ``x`` is the point ``(x, y)``.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from imagetalk.render._numba import njit
 
 __all__: list[str] = []
 
