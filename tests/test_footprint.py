@@ -95,6 +95,32 @@ def test_the_voice_speaks_the_same_once_released(neural_voice):
     assert first.spans_s == again.spans_s
 
 
+_FRAME_WITHOUT_SCIPY = """
+import sys
+import numpy as np
+from imagetalk import pipeline
+image = np.load(sys.argv[1])
+speech = pipeline.speak_padded("你好。", "espeak")
+settings = pipeline.Settings(voice="espeak", size=128)
+video = pipeline.video_of(pipeline.fit_face(image), speech, pipeline.animate(speech, settings), settings)
+frame = video.frame_at(0.3)
+import numba.np.arraymath
+print(frame.shape, "scipy.linalg" in sys.modules, numba.np.arraymath._HAVE_BLAS)
+"""
+
+
+def test_a_frame_is_drawn_without_loading_scipy_linalg(tmp_path, astronaut):
+    # numba would import scipy.linalg (27 MB) for np.dot, which no kernel uses (render/_numba.py).
+    image = tmp_path / "face.npy"
+    np.save(image, astronaut)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(pipeline.__file__).parents[1]),
+                                                          os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run([sys.executable, "-c", _FRAME_WITHOUT_SCIPY, str(image)], capture_output=True, text=True,
+                          env=env, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split("\n")[0] == "(128, 128, 3) False False", done.stdout
+
+
 def _long_text(seconds: float) -> str:
     parts, total, n = [], 0, 1
     while total < seconds * _NEURAL_CHARS_PER_S:
