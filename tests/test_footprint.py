@@ -86,6 +86,9 @@ def test_the_voice_speaks_the_same_once_released(neural_voice):
     from imagetalk.text import g2pm
 
     text = "我們一起去公園散步。大家都很開心。"
+    # Loaded afresh both times: a voice loaded before set_neural_threads (another test's) runs on other
+    # threads, and XNNPACK's sums differ in the last bits with the thread count.
+    footprint.release_speech_models()
     first = pipeline.speak(text, "neural")
     footprint.release_speech_models()
     assert neural_model._Engine._instance is None

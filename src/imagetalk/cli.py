@@ -314,7 +314,7 @@ def _run_say(args: argparse.Namespace, image_path: str, text: str | None, face_a
         if text is None:  # shown, so that a wrong word can be corrected and run again with --text
             print(f"heard: {''.join(s.text for s in video.timeline.syllables)}", file=sys.stderr)
     else:  # the voice, the drawing and the encoding at once: written as it is made
-        video = streamed.save_said(face, text, output, settings, args.seed, pool, progress)
+        video = streamed.save_said(face, text, output, settings, args.seed, pool, progress, release=True)
     if timeline is not None or audio is not None:
         video.save(output, progress=progress)
     pipeline.write_exports(video, args.timeline, args.visemes, args.params)

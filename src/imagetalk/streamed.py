@@ -31,6 +31,7 @@ import numpy as np
 from imagetalk import pipeline
 from imagetalk.errors import VoiceError
 from imagetalk.files import SampleSpool
+from imagetalk.footprint import release_speech_models
 from imagetalk.framing import framed
 from imagetalk.settings import TAIL_S, VIDEO_LEAD_S, Settings
 from imagetalk.speech import set_neural_threads, speak_clauses
@@ -56,9 +57,13 @@ class _Unsettled(Exception):
 _DONE = object()  # the voice has spoken every clause
 
 
-def _start_voice(voice, items, rate: float, spool: SampleSpool, pieces: Queue, stop: threading.Event
-                 ) -> threading.Thread:
-    """Speak ``items`` clause by clause on a thread: each piece's samples go to ``spool``, the piece to ``pieces``."""
+def _start_voice(voice, items, rate: float, spool: SampleSpool, pieces: Queue, stop: threading.Event,
+                 release: bool = False) -> threading.Thread:
+    """Speak ``items`` clause by clause on a thread: each piece's samples go to ``spool``, the piece to ``pieces``.
+
+    With ``release``, the voice's and the text's models are dropped once the last clause is made
+    (:func:`~imagetalk.footprint.release_speech_models`), so they do not stay through the last frames.
+    """
     def run() -> None:
         try:
             for piece in speak_clauses(voice, items, rate):
@@ -73,6 +78,8 @@ def _start_voice(voice, items, rate: float, spool: SampleSpool, pieces: Queue, s
             # and two seconds more: the encoder reads whole chunks, and the last frame (fps >= 1) may end after it.
             # The writer cuts the sound to the frames at the end; the video's speech stops at the tail.
             spool.append(np.zeros(round(TAIL_S * voice.sample_rate) + 2 * voice.sample_rate, np.float32))
+            if release:  # every clause is made: nothing uses the voice now
+                release_speech_models()
             pieces.put(_DONE)
         except BaseException as error:  # handed to the drawing thread, which raises it
             pieces.put(error)
@@ -169,8 +176,8 @@ class _Drawing:
 
 
 def save_said(face: Face, text: str, path: str | os.PathLike[str], settings: Settings = Settings(), seed: int = 0,
-              pool: ExpressionPool | None = None, progress: bool = False, settled_s: float = SETTLED_S
-              ) -> pipeline.Video:
+              pool: ExpressionPool | None = None, progress: bool = False, settled_s: float = SETTLED_S,
+              release: bool = False) -> pipeline.Video:
     """``say(face, text, settings, seed, pool).save(path)``, with the voice, the drawing and the encoding at once.
 
     Parameters
@@ -187,6 +194,9 @@ def save_said(face: Face, text: str, path: str | os.PathLike[str], settings: Set
         Show a progress bar on standard error.
     settled_s : float
         How far behind the end of the speech made so far frames are drawn (:data:`SETTLED_S`).
+    release : bool
+        Drop the voice's and the text's models once the speech is made (about 150 MB): for a process that
+        will not speak again (``imagetalk say``); a later use loads them again.
 
     Returns
     -------
@@ -216,7 +226,7 @@ def save_said(face: Face, text: str, path: str | os.PathLike[str], settings: Set
     redraw = False
     with SampleSpool() as spool:
         spool.append(np.zeros(heard.lead, np.float32))
-        thread = _start_voice(voice, items, settings.rate, spool, pieces, stop)
+        thread = _start_voice(voice, items, settings.rate, spool, pieces, stop, release)
         drawing = _Drawing(face, settings, seed, pool, heard, pieces, settled_s)
         try:
             write_stream(path, drawing.frames(), settings.fps, spool, rate, progress,
