@@ -300,7 +300,7 @@ def _run_say(args: argparse.Namespace, image_path: str, text: str | None, face_a
                                  face_args.face)
     else:
         face = pipeline.fit_face(pipeline.read_face(image_path)[0], image_path)
-    footprint.release_face_models()  # this process fits no other face (issue 21: the memory it keeps)
+    footprint.before_speaking()  # this process fits no other face (issue 21: the memory it keeps)
     if args.voice is None and face.mask.voice:  # the voice chosen for this face with 'fit --voice'
         settings = dataclasses.replace(settings, voice=face.mask.voice)
     audio = getattr(args, "audio", None)

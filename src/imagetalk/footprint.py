@@ -8,11 +8,37 @@ again is loaded again, as on first use. The measurements are in ``docs/performan
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import sys
 
 from imagetalk.files import return_freed_memory
 
-__all__ = ["release_face_models", "release_speech_models", "return_freed_memory"]
+__all__ = ["before_speaking", "limit_malloc_arenas", "release_face_models", "release_speech_models",
+           "return_freed_memory"]
+
+_M_ARENA_MAX = -8  # glibc's mallopt parameter (malloc.h)
+
+
+def limit_malloc_arenas(arenas: int = 2) -> None:
+    """Let threads started from now on share at most ``arenas`` glibc malloc arenas (elsewhere: nothing).
+
+    glibc gives each thread that allocates at the same time as another an arena of its own (up to eight a
+    core), and each arena keeps its freed memory apart. With the voice, the drawing and the encoder on three
+    threads that cost about 25 MB of peak (60 s job: 525 against 500 MB with ``MALLOC_ARENA_MAX=2``).
+    """
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL("libc.so.6").mallopt(_M_ARENA_MAX, arenas)
+
+
+def before_speaking() -> None:
+    """For a process that makes one video, once the face is fitted: drop the face models, few malloc arenas.
+
+    :func:`release_face_models`, then :func:`limit_malloc_arenas` before the voice's and the encoder's
+    threads start.
+    """
+    release_face_models()
+    limit_malloc_arenas()
 
 
 def release_face_models() -> None:
