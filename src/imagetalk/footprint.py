@@ -1,8 +1,8 @@
 """A one-shot process's memory: letting go of the models each step is done with (issue 21).
 
-``imagetalk say`` fits the face once and speaks once, then draws every frame. The face models and the
-voice's would otherwise stay resident through the whole rendering (the voice alone about 140 MB once it
-has run); each can be dropped as soon as its step is over. Dropping changes no output: a model used
+``imagetalk say`` fits the face once and speaks once while it draws the frames. The face models and the
+voice's would otherwise stay resident to the end (the voice alone about 140 MB once it has run); each can
+be dropped as soon as its step is over. Dropping changes no output: a model used
 again is loaded again, as on first use. The measurements are in ``docs/performance.md``.
 """
 
