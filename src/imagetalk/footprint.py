@@ -35,10 +35,14 @@ def before_speaking() -> None:
     """For a process that makes one video, once the face is fitted: drop the face models, few malloc arenas.
 
     :func:`release_face_models`, then :func:`limit_malloc_arenas` before the voice's and the encoder's
-    threads start.
+    threads start; and the neural voice will drop its first-block vocoder once the first piece is made
+    (:func:`imagetalk.speech.keep_head_vocoder`).
     """
+    from imagetalk.speech import keep_head_vocoder
+
     release_face_models()
     limit_malloc_arenas()
+    keep_head_vocoder(False)
 
 
 def release_face_models() -> None:

@@ -180,10 +180,8 @@ def blink_weight(blinks_s: Sequence[float], time_s: float) -> float:
 
 
 @functools.lru_cache(maxsize=16)
-@functools.lru_cache(maxsize=16)
 def _jitter_pattern(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Frequencies, phases and spatial waves of the perturbation, drawn once per seed (kept: a generator
-    made every frame cost a tenth of the pose), read-only."""
+    """Frequencies, phases and spatial waves of the perturbation, drawn once per seed (read-only: shared)."""
     rng = np.random.default_rng([seed, 13])
     pattern = (rng.uniform(0.3, 1.2, size=(2, 3)), rng.uniform(0, 2 * math.pi, size=(2, 3)),
                rng.uniform(1.0, 3.0, size=(2, 3, 2)))

@@ -11,7 +11,7 @@ samples over clause by clause (long texts, in little memory).
 
 from imagetalk.speech._util import Joined, join_into, join_speech
 from imagetalk.speech.catalogue import ListedVoice, VoiceGroup, voice_groups
-from imagetalk.speech.neural import ensure_neural_weights, set_neural_threads
+from imagetalk.speech.neural import ensure_neural_weights, keep_head_vocoder, set_neural_threads
 from imagetalk.speech.pinyin import baker_phones, base_syllables, toned_syllables
 from imagetalk.speech.pool import PoolReport, build_pool, check_pool
 from imagetalk.speech.registry import (
@@ -55,6 +55,7 @@ __all__ = [
     "Joined",
     "ensure_neural_weights",
     "set_neural_threads",
+    "keep_head_vocoder",
     "fetch_weights",
     "build_pool",
     "check_pool",

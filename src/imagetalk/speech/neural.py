@@ -173,6 +173,15 @@ def set_neural_threads(threads: int) -> None:
         _Engine.threads = max(1, int(threads))
 
 
+def keep_head_vocoder(keep: bool) -> None:
+    """Whether the vocoder copy that makes a stream's first block quickly stays loaded after it.
+
+    Kept by default: the live window and the web page start every utterance with it. A process that makes
+    one video drops it after the first piece (about 21 MB while the voice speaks beside the drawing).
+    """
+    _Engine.keep_head = bool(keep)
+
+
 def _engine() -> _Engine:
     """The one engine (call with ``_ENGINE_LOCK`` held); fetches the weights on first use."""
     return _Engine.get(ensure_neural_weights)
@@ -326,6 +335,9 @@ class NeuralVoice:
                 yield from self._speak_piece(syllables[p:q], phones[a + p : a + q], word_of[p:q], rate, pauses,
                                              split=first)
                 if first:  # every interpreter has run now
+                    if not _Engine.keep_head:
+                        with _ENGINE_LOCK:
+                            _engine().drop_head()
                     _settle()
                 first = False
 

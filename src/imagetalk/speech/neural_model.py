@@ -122,6 +122,8 @@ class _Engine:
     _instance: _Engine | None = None
     #: Threads of the engine made next (None: the cores, at most 4); see neural.set_neural_threads.
     threads: int | None = None
+    #: Whether the first-block vocoder stays after a stream's first piece (see neural.keep_head_vocoder).
+    keep_head = True
 
     def __init__(self, wheel: Path, threads: int | None = None) -> None:
         from ai_edge_litert.interpreter import Interpreter
@@ -138,8 +140,6 @@ class _Engine:
         try:
             self.acoustic = Interpreter(model_content=_remove_training_dropout(acoustic), num_threads=threads)
             self.vocoder = Interpreter(model_content=vocoder, num_threads=threads)
-            # A second copy with a smaller fixed shape for a stream's first block (see vocode).
-            self.vocoder_head = Interpreter(model_content=vocoder, num_threads=threads)
         except (RuntimeError, ValueError) as exc:
             raise VoiceError(f"LiteRT could not load the neural voice ({exc}); "
                              "reinstall ai-edge-litert or use --voice espeak") from None
@@ -157,8 +157,25 @@ class _Engine:
         self.acoustic.allocate_tensors()
         channels = int(self.vocoder.get_input_details()[0]["shape"][-1])
         self._vocoder_shape(channels)
-        self.vocoder_head.resize_tensor_input(self._voc_in, (1, _HEAD + 2 * _CONTEXT, channels))
-        self.vocoder_head.allocate_tensors()
+        # A second copy with a smaller fixed shape for a stream's first block (see vocode), made now so that
+        # the first sound does not wait for it; :meth:`drop_head` lets a one-shot process give it back.
+        self._head_model, self._threads, self._channels = vocoder, threads, channels
+        self.vocoder_head: object | None = None
+        self._make_head()
+
+    def _make_head(self) -> object:
+        from ai_edge_litert.interpreter import Interpreter
+
+        if self.vocoder_head is None:
+            head = Interpreter(model_content=self._head_model, num_threads=self._threads)
+            head.resize_tensor_input(self._voc_in, (1, _HEAD + 2 * _CONTEXT, self._channels))
+            head.allocate_tensors()
+            self.vocoder_head = head
+        return self.vocoder_head
+
+    def drop_head(self) -> None:
+        """Let go of the first-block vocoder (about 21 MB once it has run); it is made again if needed."""
+        self.vocoder_head = None
 
     @classmethod
     def get(cls, fetch: Callable[[], Path]) -> _Engine:
@@ -230,7 +247,7 @@ class _Engine:
         out = np.empty(max(0, edges[stop] - edges[start]) * HOP, np.float32)
         for k in range(start, stop):
             first, last = edges[k], edges[k + 1]
-            interpreter = self.vocoder_head if head and k == 0 else self.vocoder
+            interpreter = self._make_head() if head and k == 0 else self.vocoder
             size = (_HEAD if head and k == 0 else _BLOCK) + 2 * _CONTEXT
             a, b = max(0, first - _CONTEXT), min(frames, first + size - _CONTEXT)
             left = _CONTEXT - (first - a)
