@@ -14,7 +14,9 @@ frames so far came from (:func:`~imagetalk.pipeline.first_change_s`, which errs 
 reach back into drawn frames, the file is dropped and the whole video drawn again from the finished speech.
 
 Voices that count a whole text's spans in one buffer (espeak and a recorded pool) are not made clause by
-clause, and they are fast: for them this is ``say(...).save(path)``.
+clause, and they are fast: for them this is ``say(...).save(path)``. So it is for texts of more than
+:data:`STREAMED_MOST_SYLLABLES` syllables (about seven minutes of speech), whose memory would otherwise grow
+with their length.
 """
 
 from __future__ import annotations
@@ -30,19 +32,24 @@ import numpy as np
 
 from imagetalk import pipeline
 from imagetalk.errors import VoiceError
-from imagetalk.files import SampleSpool
+from imagetalk.files import SampleSpool, return_freed_memory
 from imagetalk.footprint import release_speech_models
 from imagetalk.framing import framed
 from imagetalk.settings import TAIL_S, VIDEO_LEAD_S, Settings
 from imagetalk.speech import set_neural_threads, speak_clauses
 from imagetalk.text.syllables import to_items
-from imagetalk.types import ExpressionPool, Face, Speech, Timeline
+from imagetalk.types import ExpressionPool, Face, Speech, Syllable, Timeline
 
-__all__ = ["SETTLED_S", "save_said"]
+__all__ = ["SETTLED_S", "STREAMED_MOST_SYLLABLES", "save_said"]
 
 #: Frames this far before the end of the speech made so far are drawn. A new clause was measured to
 #: change at most the last 0.6 s; the margin costs nothing but a little overlap at the end.
 SETTLED_S = 2.0
+#: Longer texts are spoken first and drawn after. Drawing beside the voice keeps the voice's models and the
+#: timeline of the whole speech at once, and their sum grows with the length: measured at 512 px, 460 MB for
+#: 60 s of speech, 473 MB for 222 s and 497 MB for 600 s (about 3,000 syllables), against a flat 350 MB when the
+#: voice has finished and let go of its models before the first frame (docs/performance.md).
+STREAMED_MOST_SYLLABLES = 2000
 #: A new timeline is made once this much more speech is in, or this share of what is in, whichever is more:
 #: animating is linear in the speech's length, so a fixed step would cost the square of it for long texts.
 _STEP_S, _STEP_SHARE = 1.0, 0.08
@@ -55,6 +62,9 @@ class _Unsettled(Exception):
 
 
 _DONE = object()  # the voice has spoken every clause
+#: A one-shot process gives glibc's freed pages back every this many pieces: the voice's varying buffers and
+#: the drawing's frames, freed on three threads, otherwise let the resident memory creep up with the length.
+_TRIM_EVERY = 8
 
 
 def _start_voice(voice, items, rate: float, spool: SampleSpool, pieces: Queue, stop: threading.Event,
@@ -65,6 +75,7 @@ def _start_voice(voice, items, rate: float, spool: SampleSpool, pieces: Queue, s
     (:func:`~imagetalk.footprint.release_speech_models`), so they do not stay through the last frames.
     """
     def run() -> None:
+        made = 0
         try:
             for piece in speak_clauses(voice, items, rate):
                 if piece.sample_rate != voice.sample_rate:  # a voice must speak at the rate it announces
@@ -74,6 +85,9 @@ def _start_voice(voice, items, rate: float, spool: SampleSpool, pieces: Queue, s
                     return
                 spool.append(piece.audio)
                 pieces.put(piece)
+                made += 1
+                if release and made % _TRIM_EVERY == 0:  # see _TRIM_EVERY
+                    return_freed_memory()
             # The tail's silence is in the track before the last frames are drawn, so they sound it as they go,
             # and two seconds more: the encoder reads whole chunks, and the last frame (fps >= 1) may end after it.
             # The writer cuts the sound to the frames at the end; the video's speech stops at the tail.
@@ -215,8 +229,12 @@ def save_said(face: Face, text: str, path: str | os.PathLike[str], settings: Set
     check_video_output(path)
     set_neural_threads(max(1, min(4, (os.cpu_count() or 2) - 1)))  # a core is left for the drawing
     voice = pipeline.voice_of(settings.voice)
-    if callable(getattr(voice, "speak_into", None)) or not callable(getattr(voice, "speak_clauses", None)):
+    syllables = sum(isinstance(item, Syllable) for item in items)
+    if callable(getattr(voice, "speak_into", None)) or not callable(getattr(voice, "speak_clauses", None)) \
+            or syllables > STREAMED_MOST_SYLLABLES:
         video = pipeline.say(face, text, settings, seed, pool)
+        if release:  # the voice's models go before the drawing: what keeps a long job's memory flat
+            release_speech_models()
         video.save(path, progress=progress)
         return video
     rate = voice.sample_rate
