@@ -24,9 +24,10 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "imagetalk"
 STAGES = {"text", "speech", "animate", "face", "render", "media"}
 SHARED = {"types", "errors", "files", "options"}
 COMPOSITION = {"pipeline", "view", "framing", "settings", "recorded"}
-FRONT_ENDS = {"cli", "live", "web"}
-#: The CLI starts the other front ends (``imagetalk play``, ``imagetalk serve``).
-LAUNCHES = {"cli": {"live", "web"}}
+FRONT_ENDS = {"cli", "live", "web", "say_command", "batch"}
+#: The CLI starts the other front ends (``imagetalk play``, ``imagetalk serve``, ``imagetalk batch``) and reads the
+#: say command's options from ``say_command``; a batch job is one say job (``say_command.run_say``).
+LAUNCHES = {"cli": {"live", "web", "batch", "say_command"}, "batch": {"say_command"}}
 MAX_FILE_LINES = 500
 MAX_FUNCTION_LINES = 80
 

@@ -10,20 +10,29 @@ import argparse
 import dataclasses
 import json
 import os
-import re
 import sys
 import threading
-import time
 from collections.abc import Sequence
 from importlib import resources
-from pathlib import Path
-from typing import NoReturn
 
 from imagetalk import __version__
-from imagetalk.errors import ImageTalkError, RecordingError, SettingsError, TextInputError
-from imagetalk.files import check_output_path
-from imagetalk.options import add_option_arguments
-from imagetalk.settings import LIVE_FPS, LIVE_SIZE_PX, LifeSettings, Settings, TimingRules, parse_emotions, parse_look
+from imagetalk.batch import add_batch_command, run_batch_command
+from imagetalk.errors import ImageTalkError, RecordingError, SettingsError
+from imagetalk.say_command import (
+    Parser,
+    add_face_arguments,
+    add_output_arguments,
+    add_say_arguments,
+    add_settings_arguments,
+    add_text_arguments,
+    check_output,
+    points_of,
+    read_text,
+    run_say,
+    settings_of,
+    text_of,
+)
+from imagetalk.settings import LIVE_FPS, LIVE_SIZE_PX, Settings
 from imagetalk.settings import parse_pose as parse_pose
 
 _EPILOG = """\
@@ -43,6 +52,7 @@ examples:
   imagetalk voices                                 which voices are installed, and their licences
   imagetalk say face.jpg "你好" --voice zm_yunjian   a man's voice cleared for commercial use (zf_xiaobei: a woman's)
   imagetalk pool build my_pool --voice neural      record every syllable, then edit any with your own
+  imagetalk batch jobs.csv --out videos/           a video per row (face, text, output): all cores, or --ray
 
 exit codes: 0 ok, 1 other error, 2 bad option, 3 bad image, 4 no face, 5 bad text,
             6 bad mask file, 7 voice problem, 8 cannot write output, 9 bad timeline file, 10 bad recording
@@ -51,100 +61,23 @@ exit codes: 0 ok, 1 other error, 2 bad option, 3 bad image, 4 no face, 5 bad tex
 DEMO_TEXT = "你好，我是圖像說話。給我一張臉，我就能說中文。"
 
 
-def _box(text: str) -> tuple[float, float, float, float]:
-    try:
-        x, y, w, h = (float(part) for part in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--box wants X,Y,W,H in pixels, got {text!r}") from None
-    if w <= 0 or h <= 0:
-        raise argparse.ArgumentTypeError(f"--box width and height must be positive, got {text!r}")
-    return x, y, w, h
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse, but a mistake is one line like every other error, not the whole usage."""
-
-    def __init__(self, *args, **kwargs) -> None:
-        super().__init__(*args, **kwargs)
-        # Text may start with a minus and a digit ("-5.5°C 很冷"); argparse would take it for an option, as it
-        # takes only plain negative numbers for values. No option of ours starts with a digit.
-        self._negative_number_matcher = re.compile(r"^-\d")
-
-    def error(self, message: str) -> NoReturn:
-        print(f"imagetalk: {message}; see '{self.prog} --help'", file=sys.stderr)
-        sys.exit(2)
-
-
-def _settings_arguments(command: argparse.ArgumentParser, **defaults: object) -> None:
-    """Every setting that has a flag (Settings, TimingRules, LifeSettings); ``defaults`` overrides a few."""
-    add_option_arguments(command, (Settings, TimingRules, LifeSettings), **defaults)
-
-
-def _face_arguments(command: argparse.ArgumentParser) -> None:
-    command.add_argument("--mask", metavar="MASK.json", help="use a mask saved by 'imagetalk fit' instead "
-                         "of finding the face")
-    command.add_argument("--box", type=_box, metavar="X,Y,W,H", help="place the generic mask in this box "
-                         "(pixels) instead of finding the face: for drawings landmarks miss")
-    command.add_argument("--points", metavar="RX,RY;LX,LY;MRX,MRY;MLX,MLY", help="place the mask by the "
-                         "subject's right eye, left eye, right and left mouth corner (pixels; the subject's "
-                         "right is the image's left): for drawings landmarks miss")
-    command.add_argument("--face", type=int, default=0, metavar="N", help="which face, largest first, equal "
-                         "sizes left to right; 'imagetalk faces IMAGE' shows the numbers (default 0)")
-    command.add_argument("--frame-time", type=float, metavar="SECONDS", help="for a video: the frame to "
-                         "use (default: the first with a face)")
-
-
-def _output_arguments(command: argparse.ArgumentParser) -> None:
-    command.add_argument("-o", "--output", default=None, metavar="OUT.mp4",
-                         help="the video to write: .mp4, .mov, .mkv, .webm, .gif, or DIR/ for PNG frames and a WAV")
-    command.add_argument("--seed", type=int, default=0, help="makes blinking and motion reproducible")
-    _settings_arguments(command)
-    command.add_argument("--pool", metavar="POOL.json", help="use your own key-frame expressions and their gaze "
-                         "(saved by the web app's expression editor) on top of the packaged ones")
-    command.add_argument("--timeline", metavar="OUT.json", help="also write the whole timeline as JSON "
-                         "(syllables, mouth keys, blinks, head curve, emotions, gaze)")
-    command.add_argument("--visemes", metavar="OUT.tsv", help="also write the mouth shapes as Rhubarb Lip "
-                         "Sync TSV (time, letter A-H or X), for 2D animation")
-    command.add_argument("--params", metavar="OUT.bin", help="also write the per-frame vertex offsets and "
-                         "head pose as a compact stream (.bin) or JSON (.json): model-based coding, paper §1.1.3")
-    command.add_argument("--quiet", action="store_true", help="no progress bar")
-
-
-def _text_arguments(command: argparse.ArgumentParser) -> None:
-    command.add_argument("text", metavar="TEXT", nargs="?", help="Chinese text, Traditional or Simplified")
-    command.add_argument("--text-file", metavar="FILE", help="read the text from FILE (UTF-8 or Big-5), - for "
-                         "standard input")
-    command.add_argument("--encoding", help="force the text file's encoding: utf-8, cp950 or big5hkscs")
-
-
 def _add_say(commands) -> None:
     say = commands.add_parser("say", help="make a face speak text, written as MP4",
                               description="Make the face in IMAGE (a photo, drawing, painting or video clip) "
                               "speak Chinese TEXT, and write an MP4 with sound.",
                               epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    say.add_argument("image", metavar="IMAGE", help="a face picture, or a video clip to take a frame from")
-    _text_arguments(say)
-    say.add_argument("--from-timeline", metavar="IN.json", help="re-render a timeline saved with --timeline, "
-                     "without the voice (the video is silent, or has the sound of --audio); no TEXT needed")
-    say.add_argument("--audio", metavar="FILE", help="speak your own recording instead of a voice (WAV, MP3, M4A, "
-                     "FLAC, OGG or a video's sound), its transcript as TEXT, --text or --text-file")
-    say.add_argument("--text", dest="transcript", metavar="T", help="the text, as an option (same as TEXT)")
-    say.add_argument("--reading-voice", default="espeak", metavar="NAME", help="with --audio: the voice that "
-                     "reads the text to find its syllables in the recording (default espeak)")
-    _face_arguments(say)
-    _output_arguments(say)
-    say.set_defaults(voice=None)  # not given: the mask file's voice if it names one, else the default
+    add_say_arguments(say)
     demo = commands.add_parser("demo", help="a bundled face says a sentence, written to demo.mp4",
                                description="Run 'say' on the bundled public-domain face.")
     demo.add_argument("text", nargs="?", default=DEMO_TEXT, help="what the demo face says")
-    _output_arguments(demo)
+    add_output_arguments(demo)
 
 
 def _add_pinyin(commands) -> None:
     pinyin = commands.add_parser("pinyin", help="show the syllables text is read as",
                                  description="Show how TEXT is read: pinyin, tone after sandhi, initial, final "
                                  "and Zhuyin of every syllable, and pauses.")
-    _text_arguments(pinyin)
+    add_text_arguments(pinyin)
     pinyin.add_argument("--json", action="store_true", help="print a JSON list")
     pinyin.add_argument("--script", choices=("traditional", "simplified"), help="show the text in this script "
                         "(the reading does not change)")
@@ -158,7 +91,7 @@ def _add_play(commands) -> None:
     play.add_argument("inputs", nargs="+", metavar="IMAGE [IMAGE...] [TEXT]", help="face pictures, then text to "
                       "say at once")
     play.add_argument("--seed", type=int, default=0, help="makes blinking and motion reproducible")
-    _settings_arguments(play, fps=LIVE_FPS, size=LIVE_SIZE_PX)  # the window's own frame rate and size
+    add_settings_arguments(play, fps=LIVE_FPS, size=LIVE_SIZE_PX)  # the window's own frame rate and size
     play.add_argument("--no-stdin", action="store_true", help="do not read text from the terminal")
     play.add_argument("--audio", metavar="FILE", help="speak your own recording first, TEXT its transcript (heard "
                       "if no TEXT); '/audio FILE [TEXT]' in the prompt speaks another")
@@ -199,7 +132,7 @@ def _add_fit(commands) -> None:
     fit.add_argument("--preview", metavar="PNG", help="also draw the fitted mesh over the image")
     fit.add_argument("--voice", metavar="NAME", help="remember this voice in the mask file: 'say --mask' speaks "
                      "with it unless given --voice (see 'imagetalk voices')")
-    _face_arguments(fit)
+    add_face_arguments(fit)
 
 
 def _add_faces(commands) -> None:
@@ -215,114 +148,16 @@ def _add_faces(commands) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = _Parser(
+    parser = Parser(
         prog="imagetalk",
         description="Make one still face image talk Mandarin Chinese, with lip-sync, blinking and head motion "
                     "(after Perng, Wu and Ouhyoung, 'Image Talk', 1998).",
         epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"imagetalk {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for add in (_add_say, _add_pinyin, _add_play, _add_serve_and_voices, _add_fit, _add_faces):
+    for add in (_add_say, _add_pinyin, _add_play, _add_serve_and_voices, _add_fit, _add_faces, add_batch_command):
         add(commands)
     return parser
-
-
-def _points(text: str | None):
-    from imagetalk import pipeline  # already loaded by every caller
-
-    return None if text is None else pipeline.parse_points(text)
-
-
-def _read_text(args: argparse.Namespace) -> str:
-    if args.text_file is not None:
-        if args.text is not None:
-            raise SettingsError("give the text either as TEXT or with --text-file, not both")
-        try:
-            data = sys.stdin.buffer.read() if args.text_file == "-" else Path(args.text_file).read_bytes()
-        except OSError as error:
-            raise TextInputError(f"cannot read text file {args.text_file!r} ({error.strerror}); check the "
-                                 "path") from None
-        from imagetalk import pipeline
-
-        return pipeline.decode_text(data, args.encoding)
-    if args.text is None:
-        raise TextInputError("no text given; type it after the image, or use --text-file FILE")
-    return args.text
-
-
-def _settings(args: argparse.Namespace) -> Settings:
-    """The settings the options name; each range is checked where it is declared."""
-    return Settings(fps=args.fps, size=args.size, voice=args.voice or Settings().voice, rate=args.rate,
-                    timing=TimingRules(coarticulation=args.coarticulation),
-                    life=LifeSettings(blink=not args.no_blink, head=args.head, jitter_px=args.jitter,
-                                      gaze=args.gaze, look=parse_look(args.look),
-                                      pose=parse_pose(args.pose)),
-                    emotions=parse_emotions(args.emotion), ease=args.ease, frame=args.frame)
-
-
-def _check_output(path: str, *inputs: str | None, check=check_output_path) -> None:
-    target = Path(path)
-    for source in inputs:
-        if source and Path(source).exists() and target.exists() and os.path.samefile(source, target):
-            raise SettingsError(f"the output {path!r} is the input file; choose another output path")
-    check(target)
-
-
-def _video_output(path: str, *inputs: str | None) -> str:
-    """The video's path, its format chosen (and checked) by the name, before any work; say what the name implies."""
-    from imagetalk import pipeline
-
-    _check_output(path, *inputs, check=lambda _target: None)  # the input named as the output: say that first
-    output = pipeline.check_video_output(path)
-    _check_output(str(output.path), *inputs, check=lambda _target: None)
-    if output.suffix_added:
-        print(f"imagetalk: writing {output} (no extension given)", file=sys.stderr)
-    if output.format.warning:
-        print(f"imagetalk: {output.format.warning.format(name=output)}", file=sys.stderr)
-    return str(output)
-
-
-def _run_say(args: argparse.Namespace, image_path: str, text: str | None, face_args: argparse.Namespace | None
-             ) -> int:
-    from imagetalk import pipeline
-
-    output = _video_output(args.output or "out.mp4", image_path, getattr(args, "mask", None))
-    for extra in (args.timeline, args.visemes, args.params):
-        if extra:
-            _check_output(extra, image_path)
-    settings = _settings(args)
-    saved = getattr(args, "from_timeline", None)
-    timeline = pipeline.load_timeline(saved) if saved else None
-    pool = pipeline.expression_pool(args.pool)
-    started = time.perf_counter()
-    if face_args is not None:
-        pixels, name = pipeline.read_face(image_path, face_args.frame_time)
-        face = pipeline.fit_face(pixels, name, face_args.mask, face_args.box, _points(face_args.points),
-                                 face_args.face)
-    else:
-        face = pipeline.fit_face(pipeline.read_face(image_path)[0], image_path)
-    if args.voice is None and face.mask.voice:  # the voice chosen for this face with 'fit --voice'
-        settings = dataclasses.replace(settings, voice=face.mask.voice)
-    audio = getattr(args, "audio", None)
-    if audio is not None:
-        from imagetalk import recorded
-    if timeline is not None:
-        video = (recorded.replay_recording(face, audio, timeline, settings, pool) if audio is not None
-                 else pipeline.replay(face, timeline, settings, pool))
-    elif audio is not None:
-        video = recorded.say_recording(face, audio, text, settings, args.seed, pool, args.reading_voice)
-        if text is None:  # shown, so that a wrong word can be corrected and run again with --text
-            print(f"heard: {''.join(s.text for s in video.timeline.syllables)}", file=sys.stderr)
-    else:
-        video = pipeline.say(face, text, settings, seed=args.seed, pool=pool)
-    video.save(output, progress=not args.quiet and sys.stderr.isatty())
-    pipeline.write_exports(video, args.timeline, args.visemes, args.params)
-    elapsed = time.perf_counter() - started
-    syllables = len(video.timeline.syllables)
-    (width, height), framing = video.view.size_px, pipeline.framing_of(video.face, video.view.crop_px)
-    print(f"wrote {output}: {syllables} syllables, {video.speech.duration_s:.1f} s of speech, "
-          f"{video.n_frames} frames of {width}x{height} framed {framing}, in {elapsed:.1f} s", file=sys.stderr)
-    return 0
 
 
 def _run_pool(args: argparse.Namespace) -> int:
@@ -347,26 +182,22 @@ def _run_pool(args: argparse.Namespace) -> int:
 
 
 def _run_say_command(args: argparse.Namespace) -> int:
-    if args.transcript is not None:
-        if args.text is not None:
-            raise SettingsError("give the text either as TEXT or with --text, not both")
-        args.text = args.transcript
-    quiet = (args.from_timeline or args.audio) and args.text is None and args.text_file is None
-    text = None if quiet else _read_text(args)
-    return _run_say(args, args.image, text, args)
+    print(run_say(args, args.image, text_of(args), args), file=sys.stderr)
+    return 0
 
 
 def _run_demo(args: argparse.Namespace) -> int:
     face = resources.files("imagetalk").joinpath("data", "faces", "demo_face.png")
     with resources.as_file(face) as face_path:
         args.output = args.output or "demo.mp4"
-        return _run_say(args, str(face_path), args.text, None)
+        print(run_say(args, str(face_path), args.text, None), file=sys.stderr)
+        return 0
 
 
 def _run_pinyin(args: argparse.Namespace) -> int:
     from imagetalk import pipeline
 
-    text = _read_text(args)
+    text = read_text(args)
     print(json.dumps(pipeline.items_json(text, args.script), ensure_ascii=False, indent=1) if args.json
           else pipeline.reading_line(text, args.script))
     return 0
@@ -378,7 +209,7 @@ def _run_play(args: argparse.Namespace) -> int:
     images, text = split_inputs(args.inputs)
     if args.audio is not None and not os.path.isfile(args.audio):  # before the window opens; the rest is shown in it
         raise RecordingError(f"recording {args.audio!r} does not exist; give the path of a sound or video file")
-    return play(images, text, _settings(args), args.voice, seed=args.seed, fps=args.fps, size=args.size,
+    return play(images, text, settings_of(args), args.voice, seed=args.seed, fps=args.fps, size=args.size,
                 stdin=not args.no_stdin, audio=args.audio)
 
 
@@ -412,14 +243,14 @@ def _run_setup(_args: argparse.Namespace) -> int:
 def _run_fit(args: argparse.Namespace) -> int:
     from imagetalk import pipeline
 
-    _check_output(args.output, args.image)
+    check_output(args.output, args.image)
     pixels, name = pipeline.read_face(args.image, args.frame_time)
-    face = pipeline.fit_face(pixels, name, args.mask, args.box, _points(args.points), args.face)
+    face = pipeline.fit_face(pixels, name, args.mask, args.box, points_of(args.points), args.face)
     if args.voice:  # checked as --voice is
         face = dataclasses.replace(face, mask=dataclasses.replace(face.mask, voice=Settings(voice=args.voice).voice))
     pipeline.save_mask(face, args.output)
     if args.preview:
-        _check_output(args.preview, args.image)
+        check_output(args.preview, args.image)
         pipeline.save_preview(face, args.preview)
     print(f"wrote {args.output} (fitted from {face.mask.source})", file=sys.stderr)
     return 0
@@ -429,7 +260,7 @@ def _run_faces(args: argparse.Namespace) -> int:
     from imagetalk import pipeline
 
     if args.preview:
-        _check_output(args.preview, args.image)
+        check_output(args.preview, args.image)
     pixels, name = pipeline.read_face(args.image, args.frame_time)
     faces = pipeline.list_faces(pixels, name)
     # Boxes in the file's own pixels, though a huge photo is searched in a copy shrunk as it is loaded.
@@ -451,7 +282,7 @@ def _run_faces(args: argparse.Namespace) -> int:
 #: What each command runs: a table, so a new command is one line here and one ``_add_...`` above.
 _COMMANDS = {"say": _run_say_command, "demo": _run_demo, "pinyin": _run_pinyin, "play": _run_play,
              "serve": _run_serve, "voices": _run_voices, "setup": _run_setup, "pool": _run_pool, "fit": _run_fit,
-             "faces": _run_faces}
+             "faces": _run_faces, "batch": run_batch_command}
 
 
 def _main(argv: Sequence[str] | None) -> int:
