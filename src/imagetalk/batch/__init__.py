@@ -39,7 +39,7 @@ job succeeded, 1 if any failed, 2 if the jobs file or an option cannot be used.
 def add_batch_command(commands) -> None:
     """The ``batch`` subcommand and its options."""
     batch = commands.add_parser("batch", help="many videos from a jobs file (CSV or JSON Lines), locally or on Ray",
-                                description="Make one video per row of JOBS (a face, a text, an output and any "
+                                description="Make one video per row of JOBS (a face, a text, an output and any\n"
                                 "'say' option), in parallel on this machine or on a Ray cluster; resumable.",
                                 epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     batch.add_argument("jobs", metavar="JOBS", help="the jobs file: .csv (UTF-8 or Big-5) or .jsonl")

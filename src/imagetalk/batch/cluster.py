@@ -52,9 +52,9 @@ class Renderer:
                     "error": error.strerror}
         return {"version": __version__, "worker": worker_name(), "sees": sees, "written": str(written), "error": ""}
 
-    def warm(self) -> None:
+    def warm(self, speak: bool = True) -> None:
         """Load the pipeline, the face finder, the default voice and the renderer (Ray already gives one thread)."""
-        warm_up(one_thread=False)
+        warm_up(one_thread=False, speak=speak)
 
     def run(self, task: Task) -> Outcome:
         """Run one job (:func:`imagetalk.batch.work.run_task`)."""
@@ -72,12 +72,15 @@ class RayEngine:
         How many actors; the cluster's CPUs by default (no more: each takes one CPU).
     out_dir : Path
         The ``--out`` folder, checked to be shared with every actor.
+    speak : bool
+        Warm the voice and the renderer too (not for a dry run).
     """
 
     name = "ray"
 
-    def __init__(self, address: str, workers: int | None, out_dir: Path) -> None:
+    def __init__(self, address: str, workers: int | None, out_dir: Path, speak: bool = True) -> None:
         self._ray = ray = _ray()
+        self._speak = speak
         try:
             ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False)
         except (ConnectionError, RuntimeError, ValueError) as error:
@@ -97,7 +100,7 @@ class RayEngine:
             self.close(cancel=True)
             raise
         for actor in self._actors:
-            actor.warm.remote()  # before any job: an actor runs its calls in order
+            actor.warm.remote(self._speak)  # before any job: an actor runs its calls in order
 
     def _check(self, out_dir: Path) -> None:
         ray = self._ray
@@ -158,7 +161,7 @@ class RayEngine:
         if self._actors[index] is not dead:
             return
         fresh = self._actor_class.remote()
-        fresh.warm.remote()
+        fresh.warm.remote(self._speak)
         self._actors[index] = fresh
 
     def close(self, cancel: bool = False) -> None:

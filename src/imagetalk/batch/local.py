@@ -8,6 +8,7 @@ the scheduler sends those jobs again (they count as a lost worker: retried up to
 
 from __future__ import annotations
 
+import functools
 import multiprocessing
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -28,17 +29,21 @@ class LocalEngine:
     ----------
     workers : int
         How many processes (one job each at a time).
+    speak : bool
+        Warm the voice and the renderer too (not for a dry run).
     """
 
     name = "local"
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, speak: bool = True) -> None:
         self.workers = workers
+        self._warm_up = functools.partial(warm_up, speak=speak)
         self._pool = self._start()
         self._pools: dict[Future, ProcessPoolExecutor] = {}  # which pool each task went to
 
     def _start(self) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"), initializer=warm_up)
+        spawn = multiprocessing.get_context("spawn")
+        return ProcessPoolExecutor(self.workers, mp_context=spawn, initializer=self._warm_up)
 
     @property
     def capacity(self) -> int:

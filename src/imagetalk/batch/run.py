@@ -117,9 +117,10 @@ def _engine(options: BatchOptions, out_dir: Path, tasks: int):
     if options.ray is not None:
         from imagetalk.batch.cluster import RayEngine
 
-        return RayEngine(options.ray, options.workers, out_dir)
+        return RayEngine(options.ray, options.workers, out_dir, speak=not options.dry_run)
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return LocalEngine(max(1, min(options.workers or cores, tasks)))  # no idle processes for a short batch
+    # No idle processes for a short batch.
+    return LocalEngine(max(1, min(options.workers or cores, tasks)), speak=not options.dry_run)
 
 
 def _result(job: Job, outcome: Outcome, attempts: int) -> Result:

@@ -78,7 +78,7 @@ def worker_name() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
 
-def warm_up(one_thread: bool = True) -> None:
+def warm_up(one_thread: bool = True, speak: bool = True) -> None:
     """Load what every job needs once per worker: the pipeline, the face finder, the default voice, the renderer.
 
     Parameters
@@ -86,6 +86,8 @@ def warm_up(one_thread: bool = True) -> None:
     one_thread : bool
         Hold numerical libraries to one thread each: a worker is given one core, and N workers with N threads
         each would fight over the cores (Ray sets this for its actors itself).
+    speak : bool
+        Also load the default voice and the renderer (a dry run needs only the face finder).
     """
     if one_thread:
         for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
@@ -100,6 +102,8 @@ def warm_up(one_thread: bool = True) -> None:
     with resources.as_file(face_file) as face_path:
         pixels, name = pipeline.read_face(face_path)
     face = pipeline.fit_face(pixels, name)
+    if not speak:
+        return
     video = pipeline.say(face, "你好", Settings(size=64, fps=10))
     next(iter(video.frames()))  # the renderer's compiled kernels, loaded from numba's cache
 
