@@ -223,29 +223,34 @@ def _writer_of(part_glob: str, folder: Path) -> int | None:
 
 
 @pytest.mark.slow
-def test_ray_worker_killed_mid_job_is_retried_and_leaves_no_part(tmp_path, ray_cluster):
-    address, env = ray_cluster
+@pytest.mark.parametrize("engine", ["local", "ray"])
+def test_a_worker_killed_mid_job_is_retried_and_leaves_no_part(tmp_path, engine, request):
+    env = {}
+    where = ["--workers", "2"]
+    if engine == "ray":
+        address, env = request.getfixturevalue("ray_cluster")
+        where = ["--ray", address]
     shutil.copy(FACE, tmp_path / "face.png")
-    long_text = "今天我們一起學習中文，先說你好，再說謝謝，最後說再見。" * 2
-    rows = [{"image": "face.png", "text": long_text, "output": "long.mp4", "size": "256", "fps": "25"},
+    long_text = "今天我們一起學習中文，先說你好，再說謝謝，最後說再見。"
+    rows = [{"image": "face.png", "text": long_text, "output": "long.mp4", "size": "192", "fps": "20"},
             {"image": "face.png", "text": "你好", "output": "short.mp4", **SMALL}]
     jobs, out = write_csv(tmp_path / "jobs.csv", rows), tmp_path / "out"
-    base = {**os.environ, "PYTHONPATH": env["PYTHONPATH"], **env}
-    batch = subprocess.Popen([sys.executable, "-m", "imagetalk.cli", "batch", str(jobs), "--out", str(out), "--ray",
-                              address], env=base, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    base = {**os.environ, "PYTHONPATH": os.pathsep.join([str(SRC), os.environ.get("PYTHONPATH", "")]), **env}
+    batch = subprocess.Popen([sys.executable, "-m", "imagetalk.cli", "batch", str(jobs), "--out", str(out), *where],
+                             env=base, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     killed = None
     deadline = time.monotonic() + 180
     while killed is None and time.monotonic() < deadline and batch.poll() is None:
         pid = _writer_of(".long.*.part.mp4", out) if out.is_dir() else None
         if pid is not None:
-            os.kill(pid, 9)  # the actor, in the middle of writing the video
+            os.kill(pid, 9)  # the worker, in the middle of writing the video
             killed = pid
-        time.sleep(0.05)
+        time.sleep(0.02)
     _, stderr = batch.communicate(timeout=240)
     assert killed is not None, f"the long job was never seen writing: {stderr}"
     assert batch.returncode == 0, stderr
     report = results(out)
-    assert report[1]["status"] == "ok" and report[1]["attempts"] == 2
+    assert report[1]["status"] == "ok" and report[1]["attempts"] == 2, report
     assert report[1]["worker"].split(":")[1] != str(killed)
     assert not parts_left(out)
     assert (out / "long.mp4").stat().st_size > 10_000 and (out / "short.mp4").exists()

@@ -72,8 +72,8 @@ class LocalEngine:
             except BrokenProcessPool:
                 results.append((future, LostWorker("its worker process died")))
                 broken = broken or pool is self._pool  # the other tasks of an old pool fail too: one restart
-        if broken:
-            self._pool.shutdown(wait=False, cancel_futures=True)
+        if broken:  # its processes are gone or being ended by the pool: joining them is quick
+            self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = self._start()
         return results
 
