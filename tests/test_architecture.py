@@ -6,7 +6,8 @@ Dependencies point one way: front ends -> composition -> stages -> shared types,
   understood, tested and replaced alone.
 * The composition layer (``pipeline``, ``view``, ``framing``, ``recorded``, ``settings``) is the only place where
   stages meet.
-* Front ends (``cli``, ``live``, ``web``) call only the composition layer and the shared modules.
+* Front ends (``cli``, ``live``, ``web``, ``batch``, and ``say_command``, which the CLI and the batch runner
+  share) call only the composition layer and the shared modules.
 * No source file is over 500 lines and no function over 80, unless numba forces one kernel to stay
   whole (it says why in a comment).
 
