@@ -70,4 +70,11 @@ def run_batch_command(args: argparse.Namespace) -> int:
         raise SettingsError(f"--retries {args.retries} is out of range; use 0 or more")
     options = BatchOptions(workers=args.workers, ray=args.ray, retries=args.retries, force=args.force,
                            fail_fast=args.fail_fast, dry_run=args.dry_run, quiet=args.quiet)
-    return run_batch(args.jobs, args.out, options)
+    try:
+        return run_batch(args.jobs, args.out, options)
+    except KeyboardInterrupt:  # Ctrl-C or kill: the jobs under way are stopped and their temporary parts removed
+        import sys
+
+        print("imagetalk: interrupted; the videos finished so far are kept (see results.jsonl), the rest are not "
+              "written; run the same command again to resume", file=sys.stderr)
+        return 130
