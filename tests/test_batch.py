@@ -231,7 +231,7 @@ def test_a_worker_killed_mid_job_is_retried_and_leaves_no_part(tmp_path, engine,
         address, env = request.getfixturevalue("ray_cluster")
         where = ["--ray", address]
     shutil.copy(FACE, tmp_path / "face.png")
-    long_text = "今天我們一起學習中文，先說你好，再說謝謝，最後說再見。"
+    long_text = "今天我們一起學習中文，先說你好，再說謝謝，最後說再見。" * 2  # a second or more of writing to catch
     rows = [{"image": "face.png", "text": long_text, "output": "long.mp4", "size": "192", "fps": "20"},
             {"image": "face.png", "text": "你好", "output": "short.mp4", **SMALL}]
     jobs, out = write_csv(tmp_path / "jobs.csv", rows), tmp_path / "out"
