@@ -24,7 +24,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "imagetalk"
 STAGES = {"text", "speech", "animate", "face", "render", "media"}
 SHARED = {"types", "errors", "files", "options"}
-COMPOSITION = {"pipeline", "view", "framing", "settings", "recorded"}
+COMPOSITION = {"pipeline", "view", "framing", "settings", "recorded", "streamed"}
 FRONT_ENDS = {"cli", "live", "web", "say_command", "batch"}
 #: The CLI starts the other front ends (``imagetalk play``, ``imagetalk serve``, ``imagetalk batch``) and reads the
 #: say command's options from ``say_command``; a batch job is one say job (``say_command.run_say``).

@@ -120,8 +120,10 @@ class _Engine:
     """
 
     _instance: _Engine | None = None
+    #: Threads of the engine made next (None: the cores, at most 4); see neural.set_neural_threads.
+    threads: int | None = None
 
-    def __init__(self, wheel: Path) -> None:
+    def __init__(self, wheel: Path, threads: int | None = None) -> None:
         from ai_edge_litert.interpreter import Interpreter
 
         try:
@@ -132,7 +134,7 @@ class _Engine:
         except (OSError, KeyError, zipfile.BadZipFile, ValueError) as exc:
             raise VoiceError(f"the neural voice file {str(wheel)!r} is damaged ({exc}); delete it and run "
                              "again to fetch it anew") from None
-        threads = max(1, min(4, os.cpu_count() or 1))
+        threads = threads or max(1, min(4, os.cpu_count() or 1))
         try:
             self.acoustic = Interpreter(model_content=_remove_training_dropout(acoustic), num_threads=threads)
             self.vocoder = Interpreter(model_content=vocoder, num_threads=threads)
@@ -162,7 +164,7 @@ class _Engine:
     def get(cls, fetch: Callable[[], Path]) -> _Engine:
         """The one engine (call with ``_ENGINE_LOCK`` held); on first use ``fetch()`` gives the wheel."""
         if cls._instance is None:
-            cls._instance = cls(fetch())
+            cls._instance = cls(fetch(), cls.threads)
         return cls._instance
 
     def mel(self, tokens: Sequence[str], speed: float) -> tuple[np.ndarray, np.ndarray]:
