@@ -17,7 +17,7 @@ from importlib import resources
 
 from imagetalk import __version__
 from imagetalk.batch import add_batch_command, run_batch_command
-from imagetalk.errors import ImageTalkError, RecordingError, SettingsError
+from imagetalk.errors import ImageTalkError, SettingsError
 from imagetalk.say_command import (
     Parser,
     add_face_arguments,
@@ -26,6 +26,7 @@ from imagetalk.say_command import (
     add_settings_arguments,
     add_text_arguments,
     check_output,
+    check_recording,
     points_of,
     read_text,
     run_say,
@@ -207,8 +208,7 @@ def _run_play(args: argparse.Namespace) -> int:
     from imagetalk.live.player import play, split_inputs
 
     images, text = split_inputs(args.inputs)
-    if args.audio is not None and not os.path.isfile(args.audio):  # before the window opens; the rest is shown in it
-        raise RecordingError(f"recording {args.audio!r} does not exist; give the path of a sound or video file")
+    check_recording(args.audio)  # before the window opens; the rest is shown in it
     return play(images, text, settings_of(args), args.voice, seed=args.seed, fps=args.fps, size=args.size,
                 stdin=not args.no_stdin, audio=args.audio)
 

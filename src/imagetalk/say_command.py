@@ -17,14 +17,14 @@ import time
 from pathlib import Path
 from typing import NoReturn
 
-from imagetalk.errors import SettingsError, TextInputError
+from imagetalk.errors import RecordingError, SettingsError, TextInputError
 from imagetalk.files import check_output_path
 from imagetalk.options import add_option_arguments
 from imagetalk.settings import LifeSettings, Settings, TimingRules, parse_emotions, parse_look, parse_pose
 
 __all__ = ["Parser", "RaisingParser", "add_say_arguments", "add_output_arguments", "add_text_arguments",
            "add_face_arguments", "add_settings_arguments", "read_text", "text_of", "points_of", "settings_of",
-           "check_output", "run_say", "SAY_HELP"]
+           "check_output", "check_recording", "run_say", "SAY_HELP"]
 
 #: Where the one-line messages about a bad option send the user.
 SAY_HELP = "see 'imagetalk say --help'"
@@ -182,6 +182,12 @@ def check_output(path: str, *inputs: str | None, check=check_output_path) -> Non
         if source and Path(source).exists() and target.exists() and os.path.samefile(source, target):
             raise SettingsError(f"the output {path!r} is the input file; choose another output path")
     check(target)
+
+
+def check_recording(path: str | None) -> None:
+    """Refuse a recording that is not there, before any work (the rest is checked as it is read)."""
+    if path is not None and not os.path.isfile(path):
+        raise RecordingError(f"recording {path!r} does not exist; give the path of a sound or video file")
 
 
 def _video_output(path: str, *inputs: str | None) -> str:

@@ -70,7 +70,7 @@ class LocalEngine:
             try:
                 results.append((future, future.result()))
             except BrokenProcessPool:
-                results.append((future, LostWorker("its worker process died")))
+                results.append((future, LostWorker("BrokenProcessPool")))
                 broken = broken or pool is self._pool  # the other tasks of an old pool fail too: one restart
         if broken:  # its processes are gone or being ended by the pool: joining them is quick
             self._pool.shutdown(wait=True, cancel_futures=True)

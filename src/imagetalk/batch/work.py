@@ -122,20 +122,16 @@ def remove_parts(output: str | os.PathLike[str]) -> None:
 def _check_row(args, text: str | None) -> None:
     """A dry run: everything ``say`` checks before it speaks, and the face found, but no voice and no video."""
     from imagetalk import pipeline
-    from imagetalk.errors import RecordingError, TextInputError
-    from imagetalk.say_command import points_of, settings_of
+    from imagetalk.say_command import check_recording, points_of, settings_of
 
     pipeline.check_video_output(args.output)
     settings_of(args)
     if args.from_timeline:
         pipeline.load_timeline(args.from_timeline)
     pipeline.expression_pool(args.pool)
-    if args.audio is not None and not os.path.isfile(args.audio):
-        raise RecordingError(f"recording {args.audio!r} does not exist; give the path of a sound or video file")
-    if text is not None and not text.strip():
-        raise TextInputError("the text is empty; type some Chinese characters to speak")
+    check_recording(args.audio)
     if text is not None:
-        pipeline.items_json(text)  # the text stage reads it: unspeakable text fails here
+        pipeline.items_json(text)  # the text stage reads it: empty or unspeakable text fails here, as in say
     pixels, name = pipeline.read_face(args.image, args.frame_time)
     pipeline.fit_face(pixels, name, args.mask, args.box, points_of(args.points), args.face)
 
