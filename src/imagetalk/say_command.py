@@ -204,8 +204,8 @@ def _video_output(path: str, *inputs: str | None) -> str:
     return str(output)
 
 
-def run_say(args: argparse.Namespace, image_path: str, text: str | None, face_args: argparse.Namespace | None
-            ) -> str:
+def run_say(args: argparse.Namespace, image_path: str, text: str | None, face_args: argparse.Namespace | None,
+            one_video: bool = True) -> str:
     """Fit the face, speak (or replay) and write the video and exports that ``args`` name.
 
     Parameters
@@ -218,18 +218,20 @@ def run_say(args: argparse.Namespace, image_path: str, text: str | None, face_ar
         The text; ``None`` only with ``--audio`` or ``--from-timeline``.
     face_args : argparse.Namespace or None
         Where the face options are (``--mask``, ``--box``, ...); ``None``: find the face.
+    one_video : bool
+        This process makes this one video and no other (``imagetalk say``): each model is dropped once its
+        step is done (:mod:`imagetalk.footprint`). A batch worker, which makes many, keeps them all loaded.
 
     Returns
     -------
     str
         The line that says what was written (``wrote out.mp4: 4 syllables, ...``).
     """
-    from imagetalk import pipeline, streamed
+    from imagetalk import footprint, pipeline, streamed
 
     output = _video_output(args.output or "out.mp4", image_path, getattr(args, "mask", None))
-    for extra in (args.timeline, args.visemes, args.params):
-        if extra:
-            check_output(extra, image_path)
+    for extra in filter(None, (args.timeline, args.visemes, args.params)):
+        check_output(extra, image_path)
     settings = settings_of(args)
     saved = getattr(args, "from_timeline", None)
     timeline = pipeline.load_timeline(saved) if saved else None
@@ -241,6 +243,8 @@ def run_say(args: argparse.Namespace, image_path: str, text: str | None, face_ar
                                  face_args.face)
     else:
         face = pipeline.fit_face(pipeline.read_face(image_path)[0], image_path)
+    if one_video:
+        footprint.before_speaking()  # this process fits no other face (issue 21: the memory it keeps)
     if args.voice is None and face.mask.voice:  # the voice chosen for this face with 'fit --voice'
         settings = dataclasses.replace(settings, voice=face.mask.voice)
     audio = getattr(args, "audio", None)
@@ -254,7 +258,7 @@ def run_say(args: argparse.Namespace, image_path: str, text: str | None, face_ar
         if text is None:  # shown, so that a wrong word can be corrected and run again with --text
             print(f"heard: {''.join(s.text for s in video.timeline.syllables)}", file=sys.stderr)
     else:  # the voice, the drawing and the encoding at once: written as it is made
-        video = streamed.save_said(face, text, output, settings, args.seed, pool, progress)
+        video = streamed.save_said(face, text, output, settings, args.seed, pool, progress, release=one_video)
     if timeline is not None or audio is not None:
         video.save(output, progress=progress)
     pipeline.write_exports(video, args.timeline, args.visemes, args.params)

@@ -163,7 +163,7 @@ def run_task(task: Task) -> Outcome:
             key_path(task.output).unlink(missing_ok=True)
             remove_parts(task.output)
             args.quiet = True
-            run_say(args, args.image, text, args)
+            run_say(args, args.image, text, args, one_video=False)  # the worker keeps its models for the next job
             if task.key is not None:
                 _write_key(task.output, task.key)
     except ImageTalkError as error:
