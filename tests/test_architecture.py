@@ -6,7 +6,8 @@ Dependencies point one way: front ends -> composition -> stages -> shared types,
   understood, tested and replaced alone.
 * The composition layer (``pipeline``, ``view``, ``framing``, ``recorded``, ``settings``) is the only place where
   stages meet.
-* Front ends (``cli``, ``live``, ``web``) call only the composition layer and the shared modules.
+* Front ends (``cli``, ``live``, ``web``, ``batch``, and ``say_command``, which the CLI and the batch runner
+  share) call only the composition layer and the shared modules.
 * No source file is over 500 lines and no function over 80, unless numba forces one kernel to stay
   whole (it says why in a comment).
 
@@ -24,9 +25,10 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "imagetalk"
 STAGES = {"text", "speech", "animate", "face", "render", "media"}
 SHARED = {"types", "errors", "files", "options"}
 COMPOSITION = {"pipeline", "view", "framing", "settings", "recorded", "streamed", "footprint"}
-FRONT_ENDS = {"cli", "live", "web"}
-#: The CLI starts the other front ends (``imagetalk play``, ``imagetalk serve``).
-LAUNCHES = {"cli": {"live", "web"}}
+FRONT_ENDS = {"cli", "live", "web", "say_command", "batch"}
+#: The CLI starts the other front ends (``imagetalk play``, ``imagetalk serve``, ``imagetalk batch``) and reads the
+#: say command's options from ``say_command``; a batch job is one say job (``say_command.run_say``).
+LAUNCHES = {"cli": {"live", "web", "batch", "say_command"}, "batch": {"say_command"}}
 MAX_FILE_LINES = 500
 MAX_FUNCTION_LINES = 80
 
