@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import os
 import sys
 
 from imagetalk.files import return_freed_memory
@@ -35,13 +36,16 @@ def before_speaking() -> None:
     """For a process that makes one video, once the face is fitted: drop the face models, few malloc arenas.
 
     :func:`release_face_models`, then :func:`limit_malloc_arenas` before the voice's and the encoder's
-    threads start; and the neural voice will drop its first-block vocoder once the first piece is made
-    (:func:`imagetalk.speech.keep_head_vocoder`).
+    threads start; and the neural voice, when it loads, takes a core fewer than the machine has (the drawing
+    has that one: :func:`imagetalk.speech.set_neural_threads`) and drops its first-block vocoder once the
+    first piece is made (:func:`imagetalk.speech.keep_head_vocoder`). Process-wide, hence only here: a
+    Python caller of :func:`imagetalk.streamed.save_said` keeps its voice as it was.
     """
-    from imagetalk.speech import keep_head_vocoder
+    from imagetalk.speech import keep_head_vocoder, set_neural_threads
 
     release_face_models()
     limit_malloc_arenas()
+    set_neural_threads(max(1, min(4, (os.cpu_count() or 2) - 1)))
     keep_head_vocoder(False)
 
 

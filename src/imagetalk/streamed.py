@@ -36,7 +36,7 @@ from imagetalk.files import SampleSpool, return_freed_memory
 from imagetalk.footprint import release_speech_models
 from imagetalk.framing import framed
 from imagetalk.settings import TAIL_S, VIDEO_LEAD_S, Settings
-from imagetalk.speech import set_neural_threads, speak_clauses
+from imagetalk.speech import speak_clauses
 from imagetalk.text.syllables import to_items
 from imagetalk.types import ExpressionPool, Face, Speech, Syllable, Timeline
 
@@ -227,7 +227,6 @@ def save_said(face: Face, text: str, path: str | os.PathLike[str], settings: Set
 
     items = to_items(text)  # the text and the output are checked before anything starts
     check_video_output(path)
-    set_neural_threads(max(1, min(4, (os.cpu_count() or 2) - 1)))  # a core is left for the drawing
     voice = pipeline.voice_of(settings.voice)
     syllables = sum(isinstance(item, Syllable) for item in items)
     if callable(getattr(voice, "speak_into", None)) or not callable(getattr(voice, "speak_clauses", None)) \

@@ -25,7 +25,7 @@ class FolderSink:
     """PNG frames as they come (on the encoder thread: zlib releases the GIL), the WAV at the end.
 
     The WAV holds 16-bit mono PCM at the voice's rate, cut or padded with
-    silence to ``total_samples``, so it lasts exactly as long as the frames;
+    silence to the frames' length, so it lasts exactly as long as they do;
     it is written in chunks, and a track mapped from a spool is released
     behind the reader, so memory does not grow with its length. ``frames``
     is set to the frame count before :meth:`finish`.
