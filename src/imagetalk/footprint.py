@@ -12,10 +12,11 @@ import contextlib
 import ctypes
 import os
 import sys
+from collections.abc import Iterator
 
 from imagetalk.files import return_freed_memory
 
-__all__ = ["before_speaking", "limit_malloc_arenas", "release_face_models", "release_speech_models",
+__all__ = ["before_speaking", "one_video", "limit_malloc_arenas", "release_face_models", "release_speech_models",
            "return_freed_memory"]
 
 _M_ARENA_MAX = -8  # glibc's mallopt parameter (malloc.h)
@@ -47,6 +48,22 @@ def before_speaking() -> None:
     limit_malloc_arenas()
     set_neural_threads(max(1, min(4, (os.cpu_count() or 2) - 1)))
     keep_head_vocoder(False)
+
+
+@contextlib.contextmanager
+def one_video() -> Iterator[None]:
+    """:func:`before_speaking` for the block; the voice's process-wide settings are put back after it.
+
+    The models dropped stay dropped (a later use loads them again); the malloc arenas stay limited.
+    """
+    from imagetalk.speech import keep_head_vocoder, set_neural_threads
+
+    before_speaking()
+    try:
+        yield
+    finally:
+        set_neural_threads(None)
+        keep_head_vocoder(True)
 
 
 def release_face_models() -> None:

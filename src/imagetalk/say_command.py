@@ -9,6 +9,7 @@ message), and :func:`run_say` is the one body both commands run (it calls the co
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import os
 import re
@@ -243,24 +244,25 @@ def run_say(args: argparse.Namespace, image_path: str, text: str | None, face_ar
                                  face_args.face)
     else:
         face = pipeline.fit_face(pipeline.read_face(image_path)[0], image_path)
-    if one_video:
-        footprint.before_speaking()  # this process fits no other face (issue 21: the memory it keeps)
-    if args.voice is None and face.mask.voice:  # the voice chosen for this face with 'fit --voice'
-        settings = dataclasses.replace(settings, voice=face.mask.voice)
-    audio = getattr(args, "audio", None)
-    if audio is not None:
-        from imagetalk import recorded
-    if timeline is not None:
-        video = (recorded.replay_recording(face, audio, timeline, settings, pool) if audio is not None
-                 else pipeline.replay(face, timeline, settings, pool))
-    elif audio is not None:
-        video = recorded.say_recording(face, audio, text, settings, args.seed, pool, args.reading_voice)
-        if text is None:  # shown, so that a wrong word can be corrected and run again with --text
-            print(f"heard: {''.join(s.text for s in video.timeline.syllables)}", file=sys.stderr)
-    else:  # the voice, the drawing and the encoding at once: written as it is made
-        video = streamed.save_said(face, text, output, settings, args.seed, pool, progress, release=one_video)
-    if timeline is not None or audio is not None:
-        video.save(output, progress=progress)
+    # One video in this process: models dropped after their steps, the voice given a core fewer (restored
+    # after, for a Python caller of run_say that goes on).
+    with footprint.one_video() if one_video else contextlib.nullcontext():
+        if args.voice is None and face.mask.voice:  # the voice chosen for this face with 'fit --voice'
+            settings = dataclasses.replace(settings, voice=face.mask.voice)
+        audio = getattr(args, "audio", None)
+        if audio is not None:
+            from imagetalk import recorded
+        if timeline is not None:
+            video = (recorded.replay_recording(face, audio, timeline, settings, pool) if audio is not None
+                     else pipeline.replay(face, timeline, settings, pool))
+        elif audio is not None:
+            video = recorded.say_recording(face, audio, text, settings, args.seed, pool, args.reading_voice)
+            if text is None:  # shown, so that a wrong word can be corrected and run again with --text
+                print(f"heard: {''.join(s.text for s in video.timeline.syllables)}", file=sys.stderr)
+        else:  # the voice, the drawing and the encoding at once: written as it is made
+            video = streamed.save_said(face, text, output, settings, args.seed, pool, progress, release=one_video)
+        if timeline is not None or audio is not None:
+            video.save(output, progress=progress)
     pipeline.write_exports(video, args.timeline, args.visemes, args.params)
     elapsed = time.perf_counter() - started
     syllables = len(video.timeline.syllables)
