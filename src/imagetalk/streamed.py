@@ -122,11 +122,14 @@ class _Heard:
         self.samples += len(piece.audio)
         self.voice = self.voice or piece.voice
 
+    @property
+    def length(self) -> int:
+        """Samples of the padded speech so far: lead, speech, and the tail once it is done."""
+        return self.lead + self.samples + (round(TAIL_S * self.sample_rate) if self.done else 0)
+
     def speech(self, audio: np.ndarray | None = None) -> Speech:
         """The padded speech so far. Without ``audio``, a stand-in of the right length: animate reads no more."""
-        tail = round(TAIL_S * self.sample_rate) if self.done else 0
-        count = self.lead + self.samples + tail
-        samples = np.broadcast_to(np.float32(0.0), (count,)) if audio is None else audio
+        samples = np.broadcast_to(np.float32(0.0), (self.length,)) if audio is None else audio
         return Speech(samples, self.sample_rate, self.items,
                       pipeline.shift_spans(self.spans, self.lead / self.sample_rate), self.voice)
 
@@ -173,18 +176,18 @@ class _Drawing:
         fps, heard = self._settings.fps, self._heard
         animated_s = 0.0
         while not heard.done:
-            self.take(wait=True)
-            self.take(wait=False)
-            speech_s = heard.speech().duration_s
+            self.take(wait=True)  # one piece at least, and every other that is in
+            speech_s = heard.length / heard.sample_rate
             if heard.done or speech_s - animated_s < max(_STEP_S, _STEP_SHARE * animated_s):
                 continue
             animated_s = speech_s
             timeline = self.animate()
-            while self.drawn < frame_count(max(0.0, speech_s - self._settled_s), fps):
+            settled = frame_count(max(0.0, speech_s - self._settled_s), fps)
+            while self.drawn < settled:
                 yield self.view.frame(timeline, self.drawn / fps)
                 self.drawn += 1
         timeline = self.animate()
-        while self.drawn < frame_count(heard.speech().duration_s, fps):
+        while self.drawn < frame_count(heard.length / heard.sample_rate, fps):
             yield self.view.frame(timeline, self.drawn / fps)
             self.drawn += 1
 
@@ -256,8 +259,7 @@ def save_said(face: Face, text: str, path: str | os.PathLike[str], settings: Set
         finally:
             stop.set()
             thread.join()
-        speech = heard.speech()
-        speech = heard.speech(spool.samples()[:len(speech.audio)])
+        speech = heard.speech(spool.samples()[:heard.length])
     if redraw:
         video = pipeline.video_of(face, speech, pipeline.animate(speech, settings, seed), settings, pool)
         video.save(path, progress=progress)
