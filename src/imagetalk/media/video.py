@@ -20,6 +20,7 @@ from typing import Protocol
 
 import av
 import av.filter
+import cv2
 import numpy as np
 from tqdm import tqdm
 
@@ -275,6 +276,21 @@ def _encode_video(sink, queue: Queue, exhausted: threading.Event, failure: list[
             pass
 
 
+def _video_frame(rgb: np.ndarray, pix_fmt: str) -> av.VideoFrame:
+    """``rgb`` as the frame handed to the encoder.
+
+    For 4:2:0 (H.264, VP9) OpenCV converts it: the same BT.601 studio-range matrix as FFmpeg's swscale
+    (values within 0.06 on average; chroma, averaged over each 2 x 2 block, differs by a few levels at sharp
+    colour edges), in a quarter of swscale's time on our 512 px frames (0.33 against 0.8-1.5 ms), which the
+    encoder's thread would otherwise spend for every frame. An odd width or height, which 4:2:0 cannot halve
+    evenly, is left to swscale.
+    """
+    height, width = rgb.shape[:2]
+    if pix_fmt == "yuv420p" and height % 2 == 0 and width % 2 == 0:
+        return av.VideoFrame.from_ndarray(cv2.cvtColor(rgb, cv2.COLOR_RGB2YUV_I420), format="yuv420p")
+    return av.VideoFrame.from_ndarray(rgb, format="rgb24")
+
+
 class _ContainerSink:
     """One file through FFmpeg: the video stream made at the first frame (its size), the sound in step.
 
@@ -323,7 +339,7 @@ class _ContainerSink:
         # The frames kept at a lower rate: the one showing at each output frame's start (so of n frames,
         # ceil(n * out_fps / fps) are kept: frame_count of the same length at the lower rate).
         if index == self._written * self._fps // self._out_fps:
-            frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
+            frame = _video_frame(rgb, self._format.pix_fmt)
             frame.pts = self._written
             frame.time_base = Fraction(1, self._out_fps)
             for out in self._palette.apply(frame) if self._palette else (frame,):
