@@ -1,19 +1,22 @@
 """A profile of the path users run (issue 21): ``imagetalk say`` on a 60 s text at 512 px, 30 fps.
 
-Run: ``python benchmarks/bench_long_say.py [--seconds 60] [--voices neural,espeak] [--size 512] [--fps 30]``.
+Run: ``python benchmarks/bench_long_say.py [--seconds 60] [--voices neural,espeak] [--faces A.png ...] [--size 512]
+[--fps 30]``.
 
 Four parts, in one run:
 
-1. **The command line, from outside**, once per voice (the default voice, then espeak). One ``imagetalk say``
-   process on the astronaut photo: its wall time against the audio's length (the issue's targets: 0.1 with
-   the default voice, 0.06 with espeak), the CPU time of its process tree (so ``cores busy`` = CPU / wall
-   shows how well the two cores are used), the tree's peak resident memory (read from ``/proc`` ten times
-   a second; target 500 MB), and how long each core stood idle meanwhile (``/proc/stat``: on a loaded
-   machine this counts other work too).
-2. **The stages, inside one process**, the same job taken apart: start-up (importing the package, in a fresh
-   process), text, voice, fit, animate, then per frame the pose and the drawing (warp, mouth interior and
-   eyes, ``FaceView.render``), and ``frame_at`` (both) against ``bench_render.py``'s figure for the same
-   face and size (its renderer drawing incrementally into one buffer; target within 1.5x).
+1. **The command line, from outside**, once per face and voice (the default voice, then espeak), on two
+   faces: the astronaut photo, whose face is a sixth of the frame, and the packaged demo face, whose head
+   fills it (so the head's motion redraws most of each frame). One ``imagetalk say`` process: its wall
+   time against the audio's length (the issue's targets: 0.1 with the default voice, 0.06 with espeak),
+   the CPU time of its process tree (so ``cores busy`` = CPU / wall shows how well the two cores are
+   used), the tree's peak resident memory (read from ``/proc`` ten times a second; target 500 MB), and
+   how long each core stood idle meanwhile (``/proc/stat``: on a loaded machine this counts other work too).
+2. **The stages, inside one process**, the same job taken apart, on each face: start-up (importing the
+   package, in a fresh process), text, voice, fit, animate, then per frame the pose and the drawing (warp,
+   mouth interior and eyes, ``FaceView.render``), and ``frame_at`` (both; each frame is let go, as the
+   command's encoder lets it go) against ``bench_render.py``'s figure for the same face and size (its
+   renderer drawing incrementally into one buffer; target within 1.5x).
 3. **The encoder**, on 300 of the drawn frames: the settings the MP4 uses, against the floor (libx264
    ``ultrafast``, the same library ``ffmpeg -preset ultrafast`` runs) and others, each with its CPU time per
    frame, its size, and its quality as luma PSNR against the drawn frames and against the MP4's own
@@ -83,12 +86,26 @@ def startup_s() -> float:
     return time.perf_counter() - start
 
 
-def stages(face_path: Path, text: str, args: argparse.Namespace) -> tuple[dict[str, float], float, list]:
-    """Seconds of each stage of the same job in this process, the audio's length, and 300 drawn frames."""
+def speech_stages(text: str, args: argparse.Namespace) -> tuple[dict[str, float], object]:
+    """Seconds of the text and voice stages in this process, and the speech."""
+    from imagetalk import pipeline
+    from imagetalk.text.syllables import to_items
+
+    timed: dict[str, float] = {}
+    start = time.perf_counter()
+    to_items(text)
+    timed["text"] = time.perf_counter() - start
+    start = time.perf_counter()
+    speech = pipeline.speak_padded(text, args.voices[0])
+    timed["voice"] = time.perf_counter() - start
+    return timed, speech
+
+
+def drawing_stages(face_path: Path, speech, args: argparse.Namespace) -> tuple[dict[str, float], list]:
+    """Seconds of each drawing stage of the job on one face in this process, and 300 drawn frames."""
     from bench_render import make_renderer, talking_vertices, timeit
 
     from imagetalk import pipeline
-    from imagetalk.text.syllables import to_items
 
     timed: dict[str, float] = {}
 
@@ -98,10 +115,7 @@ def stages(face_path: Path, text: str, args: argparse.Namespace) -> tuple[dict[s
         timed[name] = time.perf_counter() - start
         return result
 
-    voice = args.voices[0]
-    settings = pipeline.Settings(voice=voice, size=args.size, fps=args.fps)
-    clock("text", lambda: to_items(text))
-    speech = clock("voice", lambda: pipeline.speak_padded(text, voice))
+    settings = pipeline.Settings(voice=args.voices[0], size=args.size, fps=args.fps)
     face = clock("fit", lambda: pipeline.fit_face(pipeline.read_face(face_path)[0], face_path.name))
     timeline = clock("animate", lambda: pipeline.animate(speech, settings, 0))
     video = pipeline.video_of(face, speech, timeline, settings)
@@ -124,7 +138,12 @@ def stages(face_path: Path, text: str, args: argparse.Namespace) -> tuple[dict[s
 
     clock("draw", draw)
     timed["drawn share of each frame (mean)"] = float(np.mean(boxes))
-    clock("frame_at (pose and draw)", lambda: [view.frame(video.timeline, t) for t in times])
+
+    def frames_as_the_cli_takes_them() -> None:
+        for t in times:  # each frame goes to the encoder and is let go: none is kept here
+            video.frame_at(t)
+
+    clock("frame_at (pose and draw)", frames_as_the_cli_takes_them)
     # bench_render's figure: the same face at the same size, drawn incrementally into one buffer.
     renderer = make_renderer(face, view.size_px if face.image.shape[1::-1] != tuple(view.size_px) else None)
     buffer = np.empty((view.size_px[1], view.size_px[0], 3), np.uint8)
@@ -132,7 +151,7 @@ def stages(face_path: Path, text: str, args: argparse.Namespace) -> tuple[dict[s
     renderer.render(vertices[0], out=buffer)
     timed["bench_render figure"] = timeit(lambda v: renderer.render(v, out=buffer, incremental=True), vertices) \
         * len(times)
-    return timed, speech.duration_s, kept
+    return timed, kept
 
 
 _ENCODINGS = (("the MP4's settings", None), ("floor: ultrafast crf 18", {"preset": "ultrafast", "crf": "18"}),
@@ -144,6 +163,8 @@ def _encode(frames: list[np.ndarray], options: dict[str, str], fps: int, path: P
     """Wall and CPU seconds (all threads) of encoding ``frames`` to ``path`` with libx264 ``options``."""
     import av
 
+    from imagetalk.media.video import _video_frame
+
     container = av.open(str(path), "w")
     stream = container.add_stream("libx264", rate=fps)
     stream.height, stream.width = frames[0].shape[:2]
@@ -151,7 +172,7 @@ def _encode(frames: list[np.ndarray], options: dict[str, str], fps: int, path: P
     stream.codec_context.time_base = Fraction(1, fps)
     usage, start = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
     for index, rgb in enumerate(frames):
-        frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
+        frame = _video_frame(rgb, "yuv420p")  # converted as the MP4 writer does
         frame.pts, frame.time_base = index, Fraction(1, fps)
         container.mux(stream.encode(frame))
     container.mux(stream.encode(None))
@@ -225,60 +246,84 @@ def voice_models(text: str) -> list[tuple[int, float, float, float]]:
 _TARGETS = {"neural": 0.1, "espeak": 0.06}
 
 
+def _faces(folder: Path) -> list[Path]:
+    """The astronaut photo (skimage; the face a sixth of the frame) and the packaged demo face (the head fills it)."""
+    import cv2
+    from skimage import data
+
+    import imagetalk
+
+    astronaut = folder / "astronaut.png"
+    cv2.imwrite(str(astronaut), cv2.cvtColor(data.astronaut(), cv2.COLOR_RGB2BGR))
+    return [astronaut, Path(imagetalk.__file__).parent / "data" / "faces" / "demo_face.png"]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0, help="length of the speech (default 60)")
     parser.add_argument("--voices", default="neural,espeak", help="the voices, the CLI's default first")
+    parser.add_argument("--faces", nargs="*", type=Path,
+                        help="pictures (default: the astronaut photo and the packaged demo face)")
     parser.add_argument("--size", type=int, default=512)
     parser.add_argument("--fps", type=int, default=30)
     args = parser.parse_args()
     args.voices = args.voices.split(",")
-    import cv2
-    from skimage import data
 
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        face = folder / "astronaut.png"
-        cv2.imwrite(str(face), cv2.cvtColor(data.astronaut(), cv2.COLOR_RGB2BGR))
+        faces = args.faces or _faces(folder)
         print(f"load {os.getloadavg()[0]:.2f} (1 min), {os.cpu_count()} cores, {args.size} px, {args.fps} fps")
         outside = {}
-        for voice in args.voices:
-            text = make_text(args.seconds / 60.0, _chars_per_second(voice))
-            outside[voice] = (from_outside(face, text, voice, args, folder / f"cli_{voice}.mp4"),
-                              _audio_s(folder / f"cli_{voice}.mp4"))
+        for face in faces:
+            for voice in args.voices:
+                text = make_text(args.seconds / 60.0, _chars_per_second(voice))
+                out = folder / f"cli_{face.stem}_{voice}.mp4"
+                outside[face.stem, voice] = (from_outside(face, text, voice, args, out), _audio_s(out))
         text = make_text(args.seconds / 60.0, _chars_per_second(args.voices[0]))
-        timed, audio_s, kept = stages(face, text, args)
-        coded = encoders(kept, args.fps, folder)
+        spoken, speech = speech_stages(text, args)
+        drawn = {face.stem: drawing_stages(face, speech, args) for face in faces}
+        coded = {stem: encoders(kept, args.fps, folder) for stem, (_timed, kept) in drawn.items()}
         models = voice_models(text) if "neural" in args.voices else []
-    print(f"\n{'imagetalk say, from outside':34} {'seconds':>8} {'x audio':>8}  target")
-    print("-" * 62)
-    for voice, (run, voice_audio_s) in outside.items():
+    _report(outside, spoken, speech.duration_s, drawn, coded, models, args)
+
+
+def _report(outside, spoken, audio_s, drawn, coded, models, args) -> None:
+    print(f"\n{'imagetalk say, from outside':40} {'seconds':>8} {'x audio':>8}  target")
+    print("-" * 68)
+    for (stem, voice), (run, voice_audio_s) in outside.items():
         target = _TARGETS.get(voice)
         ratio = run["wall"] / voice_audio_s
         verdict = "" if target is None else f"<= {target} {'ok' if ratio <= target else 'NO'}"
-        print(f"{f'{voice}: wall ({voice_audio_s:.1f} s of speech)':34} {run['wall']:8.1f} {ratio:8.3f}  {verdict}")
-        print(f"{f'{voice}: CPU, cores busy':34} {run['cpu']:8.1f} {run['cpu'] / voice_audio_s:8.3f}  "
+        name = f"{stem}, {voice}"
+        print(f"{f'{name}: wall ({voice_audio_s:.1f} s of speech)':40} {run['wall']:8.1f} {ratio:8.3f}  {verdict}")
+        print(f"{f'{name}: CPU, cores busy':40} {run['cpu']:8.1f} {run['cpu'] / voice_audio_s:8.3f}  "
               f"{run['cpu'] / run['wall']:.2f} of {os.cpu_count()}")
-        print(f"{f'{voice}: peak memory (MB)':34} {run['peak']:8.0f} {'':8}  <= 500 {'ok' if run['peak'] <= 500 else 'NO'}")
+        print(f"{f'{name}: peak memory (MB)':40} {run['peak']:8.0f} {'':8}  <= 500 "
+              f"{'ok' if run['peak'] <= 500 else 'NO'}")
         idle = ", ".join(f"{seconds / run['wall']:.0%}" for seconds in run["idle"])
-        print(f"{f'{voice}: each core idle':34} {'':8} {'':8}  {idle} of the wall time")
+        print(f"{f'{name}: each core idle':40} {'':8} {'':8}  {idle} of the wall time")
     frames = round(audio_s * args.fps)
-    print(f"\n{'stages (' + args.voices[0] + ', this process)':34} {'seconds':>8} {'x audio':>8} {'ms/frame':>9}")
-    print("-" * 62)
-    print(f"{'start-up (import, fresh process)':34} {startup_s():8.2f}")
-    for name, seconds in timed.items():
-        if name.startswith("drawn share"):
-            print(f"{name:34} {seconds:8.0%}")
-            continue
-        per_frame = f"{seconds * 1000 / frames:9.2f}" if name in ("pose", "draw") or "frame" in name else ""
-        print(f"{name:34} {seconds:8.2f} {seconds / audio_s:8.3f} {per_frame}")
-    ratio = timed["frame_at (pose and draw)"] / timed["bench_render figure"]
-    print(f"{'frame_at / bench_render':34} {ratio:8.2f} {'':8}  <= 1.5 {'ok' if ratio <= 1.5 else 'NO'}")
-    print(f"\n{'encoder (' + str(len(kept)) + ' drawn frames)':30} {'CPU ms/f':>8} {'wall ms/f':>9} {'KB':>6} "
-          f"{'PSNR src':>8} {'PSNR mp4':>8}")
-    print("-" * 74)
-    for name, cpu, wall, size, psnr_source, psnr_ours in coded:
-        print(f"{name:30} {cpu:8.2f} {wall:9.2f} {size:6d} {psnr_source:8.2f} {psnr_ours:8.2f}")
+    print(f"\n{'stages (' + args.voices[0] + ', this process)':40} {'seconds':>8} {'x audio':>8} {'ms/frame':>9}")
+    print("-" * 68)
+    print(f"{'start-up (import, fresh process)':40} {startup_s():8.2f}")
+    for name, seconds in spoken.items():
+        print(f"{name:40} {seconds:8.2f} {seconds / audio_s:8.3f}")
+    for stem, (timed, _kept) in drawn.items():
+        for name, seconds in timed.items():
+            label = f"{stem}: {name}"
+            if name.startswith("drawn share"):
+                print(f"{label:40} {seconds:8.0%}")
+                continue
+            per_frame = f"{seconds * 1000 / frames:9.2f}" if name in ("pose", "draw") or "frame" in name else ""
+            print(f"{label:40} {seconds:8.2f} {seconds / audio_s:8.3f} {per_frame}")
+        ratio = timed["frame_at (pose and draw)"] / timed["bench_render figure"]
+        print(f"{stem + ': frame_at / bench_render':40} {ratio:8.2f} {'':8}  <= 1.5 {'ok' if ratio <= 1.5 else 'NO'}")
+    for stem, rows in coded.items():
+        print(f"\n{'encoder, ' + stem + ' (300 drawn frames)':34} {'CPU ms/f':>8} {'wall ms/f':>9} {'KB':>6} "
+              f"{'PSNR src':>8} {'PSNR mp4':>8}")
+        print("-" * 78)
+        for name, cpu, wall, size, psnr_source, psnr_ours in rows:
+            print(f"{name:34} {cpu:8.2f} {wall:9.2f} {size:6d} {psnr_source:8.2f} {psnr_ours:8.2f}")
     if models:
         print(f"\n{'neural voice alone (CPU s per s)':34} {'acoustic':>8} {'vocoder':>8} {'both':>8}")
         print("-" * 62)

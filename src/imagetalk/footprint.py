@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import gc
 import os
 import sys
 from collections.abc import Iterator
@@ -37,9 +38,11 @@ def before_speaking() -> None:
     """For a process that makes one video, once the face is fitted: drop the face models, few malloc arenas.
 
     :func:`release_face_models`, then :func:`limit_malloc_arenas` before the voice's and the encoder's
-    threads start; and the neural voice, when it loads, takes a core fewer than the machine has (the drawing
-    has that one: :func:`imagetalk.speech.set_neural_threads`) and drops its first-block vocoder once the
-    first piece is made (:func:`imagetalk.speech.keep_head_vocoder`). Process-wide, hence only here: a
+    threads start, and what is loaded so far is moved out of the garbage collector's sight (``gc.freeze``;
+    :func:`release_speech_models` lets it see it again for the one collection that drops the voice). The
+    neural voice, when it loads, takes a core fewer than the machine has (the drawing has that one:
+    :func:`imagetalk.speech.set_neural_threads`) and drops its first-block vocoder once the first piece is
+    made (:func:`imagetalk.speech.keep_head_vocoder`). Process-wide, hence only here: a
     Python caller of :func:`imagetalk.streamed.save_said` keeps its voice as it was.
     """
     from imagetalk.speech import keep_head_vocoder, set_neural_threads
@@ -48,11 +51,15 @@ def before_speaking() -> None:
     limit_malloc_arenas()
     set_neural_threads(max(1, min(4, (os.cpu_count() or 2) - 1)))
     keep_head_vocoder(False)
+    # What is loaded by now (the text front end's dictionaries, the libraries: about 300,000 objects) lives
+    # to the end, yet every full collection walked it, holding the interpreter lock and so stopping the
+    # drawing: 11 of them took 0.89 s of a 10 s job, up to 0.12 s each. Frozen, the collector skips it.
+    gc.freeze()
 
 
 @contextlib.contextmanager
 def one_video() -> Iterator[None]:
-    """:func:`before_speaking` for the block; the voice's process-wide settings are put back after it.
+    """:func:`before_speaking` for the block; the voice's process-wide settings and the collector are put back after it.
 
     The models dropped stay dropped (a later use loads them again); the malloc arenas stay limited.
     """
@@ -64,6 +71,7 @@ def one_video() -> Iterator[None]:
     finally:
         set_neural_threads(None)
         keep_head_vocoder(True)
+        gc.unfreeze()
 
 
 def release_face_models() -> None:
@@ -91,4 +99,6 @@ def release_speech_models() -> None:
         g2pm.polyphone_model.cache_clear()
     from imagetalk.speech import release_voices
 
+    gc.unfreeze()  # what was frozen (before_speaking) may hold them in a cycle: the collection must see it
     release_voices()
+    gc.freeze()

@@ -22,6 +22,7 @@ with their length.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import logging
 import os
 import threading
@@ -86,6 +87,10 @@ def _start_voice(voice, items, rate: float, spool: SampleSpool, pieces: Queue, s
                 spool.append(piece.audio)
                 pieces.put(piece)
                 made += 1
+                if release and made == 1:
+                    # The text front end's and the voice's tables are loaded by now and live on: frozen, the
+                    # collector no longer walks them while the drawing waits (see footprint.before_speaking).
+                    gc.freeze()
                 if release and made % _TRIM_EVERY == 0:  # see _TRIM_EVERY
                     return_freed_memory()
             # The tail's silence is in the track before the last frames are drawn, so they sound it as they go,
