@@ -136,7 +136,9 @@ def drawing_stages(face_path: Path, speech, args: argparse.Namespace) -> tuple[d
             if index < 300:
                 kept.append(frame.copy())
 
+    parts = _time_the_parts(view.renderer)
     clock("draw", draw)
+    timed.update({f"  draw: {name}": seconds for name, seconds in parts.items()})
     timed["drawn share of each frame (mean)"] = float(np.mean(boxes))
 
     def frames_as_the_cli_takes_them() -> None:
@@ -152,6 +154,25 @@ def drawing_stages(face_path: Path, speech, args: argparse.Namespace) -> tuple[d
     timed["bench_render figure"] = timeit(lambda v: renderer.render(v, out=buffer, incremental=True), vertices) \
         * len(times)
     return timed, kept
+
+
+def _time_the_parts(renderer) -> dict[str, float]:
+    """Wrap the renderer's warp, mouth interior and eyes so that their seconds add up in the dict returned."""
+    spent = {"warp": 0.0, "mouth interior": 0.0, "eyes": 0.0}
+    owners = [(renderer._warper, "warp", "warp"), (renderer._mouth, "paint", "mouth interior")]
+    owners += [(eye, "paint", "eyes") for eye in renderer._eyes]
+    for owner, method, name in owners:
+        work = getattr(owner, method)
+
+        def timed(*args, _work=work, _name=name, **kwargs):
+            start = time.perf_counter()
+            try:
+                return _work(*args, **kwargs)
+            finally:
+                spent[_name] += time.perf_counter() - start
+
+        setattr(owner, method, timed)
+    return spent
 
 
 _ENCODINGS = (("the MP4's settings", None), ("floor: ultrafast crf 18", {"preset": "ultrafast", "crf": "18"}),
@@ -314,7 +335,8 @@ def _report(outside, spoken, audio_s, drawn, coded, models, args) -> None:
             if name.startswith("drawn share"):
                 print(f"{label:40} {seconds:8.0%}")
                 continue
-            per_frame = f"{seconds * 1000 / frames:9.2f}" if name in ("pose", "draw") or "frame" in name else ""
+            per_frame = (f"{seconds * 1000 / frames:9.2f}" if name in ("pose", "draw") or "frame" in name
+                         or name.startswith("  draw") else "")
             print(f"{label:40} {seconds:8.2f} {seconds / audio_s:8.3f} {per_frame}")
         ratio = timed["frame_at (pose and draw)"] / timed["bench_render figure"]
         print(f"{stem + ': frame_at / bench_render':40} {ratio:8.2f} {'':8}  <= 1.5 {'ok' if ratio <= 1.5 else 'NO'}")
