@@ -51,7 +51,7 @@ def before_speaking() -> None:
     limit_malloc_arenas()
     set_neural_threads(max(1, min(4, (os.cpu_count() or 2) - 1)))
     keep_head_vocoder(False)
-    # What is loaded by now (the text front end's dictionaries, the libraries: about 300,000 objects) lives
+    # What is loaded by now (the text front end's dictionaries, the libraries: about 240,000 objects) lives
     # to the end, yet every full collection walked it, holding the interpreter lock and so stopping the
     # drawing: 11 of them took 0.89 s of a 10 s job, up to 0.12 s each. Frozen, the collector skips it.
     gc.freeze()

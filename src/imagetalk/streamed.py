@@ -217,8 +217,9 @@ def save_said(face: Face, text: str, path: str | os.PathLike[str], settings: Set
     settled_s : float
         How far behind the end of the speech made so far frames are drawn (:data:`SETTLED_S`).
     release : bool
-        Drop the voice's and the text's models once the speech is made (about 150 MB): for a process that
-        will not speak again (``imagetalk say``); a later use loads them again.
+        Drop the voice's and the text's models once the speech is made (about 150 MB), and freeze what is
+        loaded after the first piece out of the garbage collector's sight (``gc.freeze``; ``gc.unfreeze``
+        undoes it): for a process that will not speak again (``imagetalk say``); a later use loads them again.
 
     Returns
     -------
