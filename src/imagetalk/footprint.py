@@ -99,6 +99,8 @@ def release_speech_models() -> None:
         g2pm.polyphone_model.cache_clear()
     from imagetalk.speech import release_voices
 
-    gc.unfreeze()  # what was frozen (before_speaking) may hold them in a cycle: the collection must see it
+    frozen = gc.get_freeze_count() > 0  # by before_speaking
+    gc.unfreeze()  # what was frozen may hold the models in a cycle: the collection that drops them must see it
     release_voices()
-    gc.freeze()
+    if frozen:
+        gc.freeze()

@@ -22,7 +22,6 @@ with their length.
 from __future__ import annotations
 
 import dataclasses
-import gc
 import logging
 import os
 import threading
@@ -87,10 +86,6 @@ def _start_voice(voice, items, rate: float, spool: SampleSpool, pieces: Queue, s
                 spool.append(piece.audio)
                 pieces.put(piece)
                 made += 1
-                if release and made == 1:
-                    # The text front end's and the voice's tables are loaded by now and live on: frozen, the
-                    # collector no longer walks them while the drawing waits (see footprint.before_speaking).
-                    gc.freeze()
                 if release and made % _TRIM_EVERY == 0:  # see _TRIM_EVERY
                     return_freed_memory()
             # The tail's silence is in the track before the last frames are drawn, so they sound it as they go,
@@ -217,9 +212,8 @@ def save_said(face: Face, text: str, path: str | os.PathLike[str], settings: Set
     settled_s : float
         How far behind the end of the speech made so far frames are drawn (:data:`SETTLED_S`).
     release : bool
-        Drop the voice's and the text's models once the speech is made (about 150 MB), and freeze what is
-        loaded after the first piece out of the garbage collector's sight (``gc.freeze``; ``gc.unfreeze``
-        undoes it): for a process that will not speak again (``imagetalk say``); a later use loads them again.
+        Drop the voice's and the text's models once the speech is made (about 150 MB): for a process that
+        will not speak again (``imagetalk say``); a later use loads them again.
 
     Returns
     -------
