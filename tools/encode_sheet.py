@@ -28,7 +28,7 @@ FACES = [ROOT / "tests" / "data" / "photos" / "woman_grid_brbk7n.jpg",
          ROOT / "src" / "imagetalk" / "data" / "faces" / "demo_face.png",
          ROOT.parent / "shared" / "data" / "faces" / "head1.png"]
 TEXT = "爸爸打馬，媽媽怕。"
-CELL = 240
+CELL = 240  # pixels of a cell: a 120 px crop at 2x
 
 
 def _encoded(frames: list[np.ndarray], opencv: bool) -> list[np.ndarray]:
@@ -59,15 +59,17 @@ def _psnr(a: np.ndarray, b: np.ndarray) -> float:
     return 99.0 if error == 0 else 10 * np.log10(255.0**2 / error)
 
 
-def _crop(frame: np.ndarray, centre: np.ndarray, half: int) -> np.ndarray:
+def _crop(frame: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """The ``CELL / 2`` pixels square round ``centre``, at exactly 2x (edges repeated past the frame)."""
+    half = CELL // 4
     x, y = int(centre[0]), int(centre[1])
     padded = cv2.copyMakeBorder(frame, half, half, half, half, cv2.BORDER_REPLICATE)
-    cell = padded[y : y + 2 * half, x : x + 2 * half]
-    return cv2.resize(cell, None, fx=2, fy=2, interpolation=cv2.INTER_NEAREST)
+    return cv2.resize(padded[y : y + 2 * half, x : x + 2 * half], None, fx=2, fy=2,
+                      interpolation=cv2.INTER_NEAREST)
 
 
-def rows_for(path: Path) -> list[np.ndarray]:
-    """The mouth row and the eyes row of one face: drawn, swscale, OpenCV, each labelled."""
+def row_for(path: Path) -> np.ndarray:
+    """One face's row: the mouth, then the right eye, each drawn, after swscale, after OpenCV, labelled."""
     from imagetalk import pipeline
     from imagetalk.face.mask import load_talk_mask
 
@@ -75,37 +77,32 @@ def rows_for(path: Path) -> list[np.ndarray]:
     face = pipeline.fit_face(pipeline.read_face(path)[0], path.name)
     speech = pipeline.speak_padded(TEXT, "espeak")
     video = pipeline.video_of(face, speech, pipeline.animate(speech, settings, 0), settings)
+    poses = [video.pose_at(i / 30) for i in range(video.n_frames)]
     drawn = [video.frame_at(i / 30).copy() for i in range(video.n_frames)]
-    view = video.view
-    gaps = [view.lip_gap_px(video.pose_at(i / 30)) for i in range(video.n_frames)]
-    index = int(np.argmax(gaps))  # the widest open mouth
+    index = int(np.argmax([video.view.lip_gap_px(pose) for pose in poses]))  # the widest open mouth
     versions = [("drawn", drawn[index])]
     for name, opencv in (("swscale", False), ("OpenCV", True)):
         frame = _encoded(drawn, opencv)[index]
         versions.append((f"{name} {_psnr(frame.astype(float), drawn[index].astype(float)):.1f} dB", frame))
     groups = load_talk_mask().groups
-    out_vertices = view.renderer.to_output(video.pose_at(index / 30))
-    mouth = out_vertices[list(groups["outer_lip_upper"]) + list(groups["outer_lip_lower"])]
-    eyes = out_vertices[list(groups["right_eye_upper"]) + list(groups["left_eye_upper"])]
-    rows = []
-    for centre, half in ((mouth.mean(axis=0), max(24, int(np.ptp(mouth[:, 0]) * 0.75))),
-                         (eyes.mean(axis=0), max(32, int(np.ptp(eyes[:, 0]) * 0.65)))):
-        cells = []
+    out_vertices = video.view.renderer.to_output(poses[index])
+    mouth = out_vertices[list(groups["outer_lip_upper"]) + list(groups["outer_lip_lower"])].mean(axis=0)
+    eye = out_vertices[list(groups["right_eye_upper"]) + list(groups["right_eye_lower"])].mean(axis=0)
+    cells = []
+    for centre in (mouth, eye):
         for label, frame in versions:
-            # 2x crops of different faces' sizes, shown at one cell size so that the rows line up.
-            cell = cv2.resize(_crop(frame, centre, half), (CELL, CELL), interpolation=cv2.INTER_NEAREST)
+            cell = _crop(frame, centre)
             cv2.putText(cell, label, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
             cv2.putText(cell, label, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 0), 1, cv2.LINE_AA)
             cells.append(cell)
-        rows.append(np.concatenate(cells, axis=1))
-    return rows
+    return np.concatenate(cells, axis=1)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("-o", "--output", default=str(ROOT / "docs" / "encode_sheet.png"))
     args = parser.parse_args()
-    rows = [row for path in FACES if path.is_file() for row in rows_for(path)]
+    rows = [row_for(path) for path in FACES if path.is_file()]
     sheet = np.concatenate(rows, axis=0)
     cv2.imwrite(args.output, cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
     print(f"wrote {args.output}: {len(rows)} rows")
