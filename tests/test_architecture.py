@@ -4,8 +4,8 @@ Dependencies point one way: front ends -> composition -> stages -> shared types,
 
 * Stages (text, speech, animate, face, render, media) never import each other, so each can be
   understood, tested and replaced alone.
-* The composition layer (``pipeline``, ``view``, ``framing``, ``recorded``, ``settings``) is the only place where
-  stages meet.
+* The composition layer (``pipeline``, ``view``, ``drawing``, ``framing``, ``recorded``, ``settings``, ``streamed``,
+  ``footprint``) is the only place where stages meet.
 * Front ends (``cli``, ``live``, ``web``, ``batch``, and ``say_command``, which the CLI and the batch runner
   share) call only the composition layer and the shared modules.
 * No source file is over 500 lines and no function over 80, unless numba forces one kernel to stay
@@ -24,7 +24,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "imagetalk"
 STAGES = {"text", "speech", "animate", "face", "render", "media"}
 SHARED = {"types", "errors", "files", "options"}
-COMPOSITION = {"pipeline", "view", "framing", "settings", "recorded", "streamed", "footprint"}
+COMPOSITION = {"pipeline", "view", "drawing", "framing", "settings", "recorded", "streamed", "footprint"}
 FRONT_ENDS = {"cli", "live", "web", "say_command", "batch"}
 #: The CLI starts the other front ends (``imagetalk play``, ``imagetalk serve``, ``imagetalk batch``) and reads the
 #: say command's options from ``say_command``; a batch job is one say job (``say_command.run_say``).

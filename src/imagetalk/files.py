@@ -295,14 +295,16 @@ def release_pages(array: np.ndarray, stop: int) -> None:
         mapped.madvise(mmap.MADV_DONTNEED, 0, end)
 
 
-def return_freed_memory() -> None:
+def return_freed_memory(collect: bool = True) -> None:
     """Collect garbage, then ask glibc to give the heap's free pages back to the system (elsewhere: only the first).
 
     glibc keeps freed memory for the process's next allocations, so a big temporary (a LiteRT model's
     weights as they are packed on its first run, say) stays in the resident memory after it is freed;
     ``malloc_trim(0)`` returns the free pages of every arena. Takes a few milliseconds; nothing changes
-    but the memory's footprint.
+    but the memory's footprint. ``collect=False`` skips the collection, which holds the interpreter lock
+    (40-70 ms in the middle of a job), for a trim that frees what other threads let go of.
     """
-    gc.collect()
+    if collect:
+        gc.collect()
     with contextlib.suppress(OSError, AttributeError):
         ctypes.CDLL("libc.so.6").malloc_trim(0)

@@ -372,8 +372,7 @@ def _sentence_emotions(speech: Speech, emotions: tuple[tuple[str, float], ...]) 
 def frames(video: Video, view: FaceView | None = None) -> Iterator[np.ndarray]:
     """Every frame of ``video``, in order, drawn by ``view`` (the video's own if ``None``)."""
     view = view or video.view
-    for index in range(video.n_frames):
-        yield view.frame(video.timeline, index / video.fps)
+    yield from view.frames(video.timeline, [index / video.fps for index in range(video.n_frames)])
 
 
 def offsets(video: Video, view: FaceView | None = None) -> Iterator[np.ndarray]:

@@ -87,7 +87,7 @@ def _start_voice(voice, items, rate: float, spool: SampleSpool, pieces: Queue, s
                 pieces.put(piece)
                 made += 1
                 if release and made % _TRIM_EVERY == 0:  # see _TRIM_EVERY
-                    return_freed_memory()
+                    return_freed_memory(collect=False)  # the frames and buffers are freed as they go: no cycles
             # The tail's silence is in the track before the last frames are drawn, so they sound it as they go,
             # and two seconds more: the encoder reads whole chunks, and the last frame (fps >= 1) may end after it.
             # The writer cuts the sound to the frames at the end; the video's speech stops at the tail.
@@ -183,13 +183,16 @@ class _Drawing:
             animated_s = speech_s
             timeline = self.animate()
             settled = frame_count(max(0.0, speech_s - self._settled_s), fps)
-            while self.drawn < settled:
-                yield self.view.frame(timeline, self.drawn / fps)
-                self.drawn += 1
+            yield from self._draw(timeline, settled)
         timeline = self.animate()
-        while self.drawn < frame_count(heard.length / heard.sample_rate, fps):
-            yield self.view.frame(timeline, self.drawn / fps)
+        yield from self._draw(timeline, frame_count(heard.length / heard.sample_rate, fps))
+
+    def _draw(self, timeline: Timeline, stop: int) -> Iterator[np.ndarray]:
+        """The frames from :attr:`drawn` up to ``stop`` of ``timeline``, counted as each goes out."""
+        fps = self._settings.fps
+        for frame in self.view.frames(timeline, [index / fps for index in range(self.drawn, stop)]):
             self.drawn += 1
+            yield frame
 
 
 def save_said(face: Face, text: str, path: str | os.PathLike[str], settings: Settings = Settings(), seed: int = 0,

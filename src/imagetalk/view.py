@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -370,6 +370,13 @@ class FaceView:
         return self.renderer.render(pose_at(self.poser, timeline, time_s), tongue_forward=tongue_at(timeline, time_s),
                                     gaze_deg=_eyes(self.poser, timeline, time_s),
                                     depth_px=depth_at(self.poser, timeline, time_s))
+
+    def frames(self, timeline: Timeline, times_s: Sequence[float], threads: int | None = None) -> Iterator[np.ndarray]:
+        """:meth:`frame` at each of ``times_s``, in order, drawn on ``threads`` threads at once (the cores, at
+        most four, if ``None``): the same frames, bit for bit, as one by one (:func:`imagetalk.drawing.draw_frames`)."""
+        from imagetalk.drawing import draw_frames
+
+        return draw_frames(self, timeline, times_s, threads)
 
     def lip_gap_px(self, vertices_px: np.ndarray) -> float:
         """The widest gap between the inner lips, in source pixels (0 when they meet)."""

@@ -8,6 +8,8 @@ between, ``ExpressionI = alpha * ExpressionA + beta * ExpressionB`` with
 from __future__ import annotations
 
 import bisect
+import itertools
+import weakref
 
 import numpy as np
 
@@ -47,17 +49,41 @@ def tongue_at(timeline: Timeline, time_s: float) -> float:
     >>> tongue_at(tl, 0.5), tongue_at(tl, 0.2)
     (1.0, 0.0)
     """
+    rises, spans, latest_fall = _all_tongue_spans(timeline)
     best = 0.0
-    for syllable in timeline.syllables:
-        # Every span lies within a syllable's length of it: skip the others without making their spans.
-        length = syllable.end_s - syllable.start_s
-        if not syllable.start_s - length <= time_s <= syllable.end_s + length:
-            continue
-        for rise, peak, fall in _tongue_spans(syllable.spoken, syllable.start_s, syllable.end_s):
-            if rise < time_s < fall:
-                side = (time_s - rise) / (peak - rise) if time_s <= peak else (fall - time_s) / (fall - peak)
-                best = max(best, ease(min(max(side, 0.0), 1.0)))
+    # The spans that rose before now, latest first, back to where none rising earlier falls after now.
+    index = bisect.bisect_left(rises, time_s) - 1
+    while index >= 0 and latest_fall[index] > time_s:
+        rise, peak, fall = spans[index]
+        if rise < time_s < fall:
+            side = (time_s - rise) / (peak - rise) if time_s <= peak else (fall - time_s) / (fall - peak)
+            best = max(best, ease(min(max(side, 0.0), 1.0)))
+        index -= 1
     return best
+
+
+#: Each timeline's tongue spans, made on its first frame (a timeline is frozen): its id to a weak
+#: reference to it and the spans. Every frame searched all the syllables before, which grew with the text.
+_SPANS_OF: dict[int, tuple[weakref.ref, tuple]] = {}
+
+
+def _all_tongue_spans(timeline: Timeline) -> tuple[list[float], list[tuple[float, float, float]], list[float]]:
+    """Every (rise, peak, fall) of the timeline's syllables sorted by rise, the rises, and the latest fall of
+    each span and all before it (so a search back from now may stop where that is past)."""
+    key = id(timeline)
+    known = _SPANS_OF.get(key)
+    if known is not None and known[0]() is timeline:
+        return known[1]
+    spans = sorted(span for syllable in timeline.syllables
+                   for span in _tongue_spans(syllable.spoken, syllable.start_s, syllable.end_s))
+    latest_fall = list(itertools.accumulate((fall for _rise, _peak, fall in spans), max))
+    made = ([rise for rise, _peak, _fall in spans], spans, latest_fall)
+    _SPANS_OF[key] = (weakref.ref(timeline, lambda _gone, key=key: _SPANS_OF.pop(key, None)), made)
+    return made
+
+
+def _key_time(key) -> float:
+    return key.time_s
 
 
 def ease(fraction: float) -> float:
@@ -90,8 +116,7 @@ def mouth_weights(timeline: Timeline, time_s: float) -> dict[str, float]:
     keys = timeline.keys
     if not keys:
         return {"rest": 1.0}
-    times = [k.time_s for k in keys]
-    after = bisect.bisect_right(times, time_s)
+    after = bisect.bisect_right(keys, time_s, key=_key_time)  # a list of the keys' times cost O(keys) a frame
     if after == 0:
         return {keys[0].shape: keys[0].weight}
     if after == len(keys):

@@ -44,6 +44,10 @@ class FolderSink:
     def __exit__(self, *_exc: object) -> None:
         pass
 
+    def prepare(self, rgb: np.ndarray) -> np.ndarray:
+        """The frame as :meth:`add` takes it: unchanged (PNG encodes it on the encoder's thread)."""
+        return rgb
+
     def add(self, index: int, rgb: np.ndarray) -> None:
         """Write frame ``index`` (0-based) as ``frame_{index + 1:06d}.png``."""
         ok, encoded = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 1])

@@ -168,9 +168,12 @@ def _encode(sink, frames: Iterable[np.ndarray], n_frames: int | None, progress: 
                 if written == 0:
                     # Big frames wait in fewer numbers: keep the queue near _QUEUE_BYTES whatever the size.
                     queue.maxsize = max(2, min(_QUEUE_FRAMES, _QUEUE_BYTES // max(rgb.nbytes, 1)))
+                # Converted here, not on the encoder's thread: the encoder is the longest chain of the work
+                # once the frames are drawn on several threads, and this thread mostly waits for them.
+                prepared = sink.prepare(rgb)
                 while not failure:
                     try:
-                        queue.put(rgb, timeout=0.2)
+                        queue.put(prepared, timeout=0.2)
                         break
                     except Full:
                         continue
@@ -265,8 +268,8 @@ def _finish(queue: Queue, encoder: threading.Thread) -> None:
 def _encode_video(sink, queue: Queue, exhausted: threading.Event, failure: list[BaseException]) -> None:
     try:
         index = 0
-        while (rgb := queue.get()) is not None:
-            sink.add(index, rgb)
+        while (prepared := queue.get()) is not None:
+            sink.add(index, prepared)
             index += 1
         sink.finish(complete=exhausted.is_set())
     except BaseException as error:  # handed to the rendering thread, which re-raises it
@@ -284,10 +287,14 @@ def _video_frame(rgb: np.ndarray, pix_fmt: str) -> av.VideoFrame:
     colour edges), in a quarter of swscale's time on our 512 px frames (0.33 against 0.8-1.5 ms), which the
     encoder's thread would otherwise spend for every frame. An odd width or height, which 4:2:0 cannot halve
     evenly, is left to swscale.
+
+    The converted planes are handed over without a copy (``from_numpy_buffer``: the frame keeps the array,
+    which nothing else holds). ``from_ndarray`` copied them holding the interpreter lock, 0.15-0.3 ms a frame
+    during which the drawing threads' Python could not run. ``rgb`` itself is copied: the caller may reuse it.
     """
     height, width = rgb.shape[:2]
     if pix_fmt == "yuv420p" and height % 2 == 0 and width % 2 == 0:
-        return av.VideoFrame.from_ndarray(cv2.cvtColor(rgb, cv2.COLOR_RGB2YUV_I420), format="yuv420p")
+        return av.VideoFrame.from_numpy_buffer(cv2.cvtColor(rgb, cv2.COLOR_RGB2YUV_I420), format="yuv420p")
     return av.VideoFrame.from_ndarray(rgb, format="rgb24")
 
 
@@ -321,8 +328,8 @@ class _ContainerSink:
     def __exit__(self, *_exc: object) -> None:
         self._container.close()
 
-    def _open(self, rgb: np.ndarray) -> None:
-        height, width = rgb.shape[:2]
+    def _open(self, first: av.VideoFrame) -> None:
+        width, height = first.width, first.height
         video = self._container.add_stream(self._format.video_codec, rate=Fraction(self._out_fps, 1))
         video.width, video.height = width, height
         video.pix_fmt = self._format.pix_fmt
@@ -330,16 +337,19 @@ class _ContainerSink:
         video.codec_context.time_base = Fraction(1, self._out_fps)
         self._video = video
         if self._format.pix_fmt == "pal8":
-            self._palette = _Palette(rgb, self._out_fps)
+            self._palette = _Palette(first.to_ndarray(format="rgb24"), self._out_fps)
 
-    def add(self, index: int, rgb: np.ndarray) -> None:
-        """Encode frame ``index`` (0-based, at the video's rate) and the sound up to its end."""
+    def prepare(self, rgb: np.ndarray) -> av.VideoFrame:
+        """``rgb`` as the encoder takes it (:func:`_video_frame`), on the caller's thread, for :meth:`add`."""
+        return _video_frame(rgb, self._format.pix_fmt)
+
+    def add(self, index: int, frame: av.VideoFrame) -> None:
+        """Encode frame ``index`` (0-based, at the video's rate; from :meth:`prepare`) and the sound up to its end."""
         if self._video is None:
-            self._open(rgb)
+            self._open(frame)
         # The frames kept at a lower rate: the one showing at each output frame's start (so of n frames,
         # ceil(n * out_fps / fps) are kept: frame_count of the same length at the lower rate).
         if index == self._written * self._fps // self._out_fps:
-            frame = _video_frame(rgb, self._format.pix_fmt)
             frame.pts = self._written
             frame.time_base = Fraction(1, self._out_fps)
             for out in self._palette.apply(frame) if self._palette else (frame,):

@@ -196,7 +196,11 @@ def _write_span(row1, row2, rowm, x0, xl, xr, y, affine, dfx, dfy):
         # over a span stays far below one 1/32 px step.
         fx = np.int64(np.floor((sx * _TAB + 0.5) * _ACC))
         fy = np.int64(np.floor((sy * _TAB + 0.5) * _ACC))
-        for c in range(xl - x0, xr - x0 + 1):
+        # Unsigned columns: numba then drops its negative-index wraparound test from every store, which
+        # took a fifth of the walk (the span is inside the box, so the columns are never negative).
+        first = np.uint64(xl - x0)
+        for k in range(np.uint64(xr - xl + 1)):
+            c = first + np.uint64(k)
             qx = fx >> _ACC_BITS
             qy = fy >> _ACC_BITS
             row1[c] = _pack(qx >> _TAB_BITS, qy >> _TAB_BITS)

@@ -201,12 +201,14 @@ class MeshWarper:
         moved_t = np.flatnonzero(moved_v[self._tris].any(axis=1))
         if moved_t.size == 0:
             return moved_t, None
-        vids = np.unique(self._tris[moved_t])
+        # The corners of the moved triangles (a mask, not np.unique: no sort of the corners each frame).
+        corners = np.zeros(len(tgt), bool)
+        corners[self._tris[moved_t]] = True
         # Old place: pixels there were covered by these triangles and are now
         # covered by others (or nobody); new place: covered by them now.
-        pts = np.concatenate([tgt[vids], self.neutral_target_px[vids]])
-        lo = np.floor(pts.min(axis=0)).astype(np.int64) - 1  # 1 px guard margin
-        hi = np.ceil(pts.max(axis=0)).astype(np.int64) + 2
+        new, old = tgt[corners], self.neutral_target_px[corners]
+        lo = np.floor(np.minimum(new.min(axis=0), old.min(axis=0))).astype(np.int64) - 1  # 1 px guard margin
+        hi = np.ceil(np.maximum(new.max(axis=0), old.max(axis=0))).astype(np.int64) + 2
         x0 = int(max(lo[0], 0))
         y0 = int(max(lo[1], 0))
         x1 = int(min(hi[0], self._out_w))
