@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from imagetalk import pipeline
-from imagetalk.animate.pose import tongue_at
+from imagetalk.animate.pose import _tongue_spans, ease, tongue_at
 from imagetalk.animate.timing import build_timeline
 from imagetalk.face.mask import load_talk_mask
 from imagetalk.types import MouthKey, Pause, Syllable, TimedSyllable, Timeline
@@ -82,6 +82,32 @@ def test_a_final_n_brings_the_tongue_forward_at_the_end() -> None:
     timeline = _timed("ban1")
     assert tongue_at(timeline, 0.52) == 0.0
     assert tongue_at(timeline, 0.65) == pytest.approx(1.0)
+
+
+def test_the_tongue_of_a_long_text_is_the_strongest_of_every_syllables_tongue() -> None:
+    # tongue_at finds the spans around a time by bisection; it must agree with looking at every syllable,
+    # including a long syllable whose rise reaches back over shorter ones before it.
+    rng = np.random.default_rng(4)
+    spoken = ["da4", "ban1", "ni3", "ma1", "lan2", "ta1", "shi4", "nan2", "le5", "a1"]
+    syllables, start = [], 0.2
+    for index in range(200):
+        length = float(rng.choice([0.08, 0.15, 0.25, 1.6]))
+        syllables.append(TimedSyllable("字", spoken[index % len(spoken)], start, start + length, ("open",)))
+        start += length + float(rng.choice([0.0, 0.0, 0.05, 0.4]))
+    timeline = Timeline(start + 0.5, (), syllables=tuple(syllables))
+
+    def every_syllable(time_s: float) -> float:
+        best = 0.0
+        for syllable in syllables:
+            for rise, peak, fall in _tongue_spans(syllable.spoken, syllable.start_s, syllable.end_s):
+                if rise < time_s < fall:
+                    side = (time_s - rise) / (peak - rise) if time_s <= peak else (fall - time_s) / (fall - peak)
+                    best = max(best, ease(min(max(side, 0.0), 1.0)))
+        return best
+
+    times = np.linspace(0.0, start + 0.5, 3001)
+    assert [tongue_at(timeline, t) for t in times] == [every_syllable(t) for t in times]
+    assert sum(every_syllable(t) > 0 for t in times) > 500
 
 
 def test_lip_closures_are_held_through_the_burst() -> None:
