@@ -1,12 +1,14 @@
-"""Mouth and eye crops at 2x of MP4 frames: as drawn, encoded after FFmpeg's colour conversion, after OpenCV's.
+"""Mouth and eye crops at 2x of MP4 frames: as drawn, encoded with plain crf 18 ``veryfast``, with the MP4's settings.
 
     python tools/encode_sheet.py [-o docs/encode_sheet.png]
 
-Issue 21 moved the RGB to 4:2:0 conversion of the frames handed to x264 from FFmpeg's swscale to OpenCV
-(``imagetalk.media.video._video_frame``). The sheet shows, for photos and drawings, one open-mouth frame of
-a short sentence: the frame as drawn, then decoded from an MP4 (crf 18 ``veryfast``) made with each
-conversion, with the luma PSNR of each against the drawn frame. Look at it after changing how frames are
-encoded.
+Issue 21 changed how the frames are encoded: their RGB to 4:2:0 conversion moved from FFmpeg's swscale to
+OpenCV (``imagetalk.media.video._video_frame``), and x264's ``veryfast`` searches less (``me=dia``,
+``subme=1``, ``partitions=none``: ``imagetalk.media.formats``). The sheet shows, for photos and drawings,
+one open-mouth frame of a short sentence: the frame as drawn, then decoded from an MP4 made with x264's
+plain ``veryfast`` at crf 18 after swscale (what the MP4s were before issue 21), then with the MP4's
+settings now, with the luma PSNR of each against the drawn frame. Look at it after changing how frames
+are encoded.
 """
 
 from __future__ import annotations
@@ -31,20 +33,21 @@ TEXT = "爸爸打馬，媽媽怕。"
 CELL = 240  # pixels of a cell: a 120 px crop at 2x
 
 
-def _encoded(frames: list[np.ndarray], opencv: bool) -> list[np.ndarray]:
-    """``frames`` through an in-memory MP4 (the writer's x264 settings) and back, converted one way or the other."""
+def _encoded(frames: list[np.ndarray], before: bool) -> list[np.ndarray]:
+    """``frames`` through an in-memory MP4 and back: as the MP4s were made before issue 21, or as they are now."""
     import av
 
     from imagetalk.media.formats import FORMATS
     from imagetalk.media.video import _video_frame
 
+    options = {"crf": "18", "preset": "veryfast"} if before else dict(FORMATS[".mp4"].options)
     buffer = io.BytesIO()
     with av.open(buffer, "w", format="mp4") as container:
-        stream = container.add_stream("libx264", rate=30, options=dict(FORMATS[".mp4"].options))
+        stream = container.add_stream("libx264", rate=30, options=options)
         stream.height, stream.width = frames[0].shape[:2]
         stream.pix_fmt = "yuv420p"
         for index, rgb in enumerate(frames):
-            frame = _video_frame(rgb, "yuv420p") if opencv else av.VideoFrame.from_ndarray(rgb, format="rgb24")
+            frame = av.VideoFrame.from_ndarray(rgb, format="rgb24") if before else _video_frame(rgb, "yuv420p")
             frame.pts, frame.time_base = index, Fraction(1, 30)
             container.mux(stream.encode(frame))
         container.mux(stream.encode(None))
@@ -69,7 +72,7 @@ def _crop(frame: np.ndarray, centre: np.ndarray) -> np.ndarray:
 
 
 def row_for(path: Path) -> np.ndarray:
-    """One face's row: the mouth, then the right eye, each drawn, after swscale, after OpenCV, labelled."""
+    """One face's row: the mouth, then the right eye, each drawn, encoded as before, as now, labelled."""
     from imagetalk import pipeline
     from imagetalk.face.mask import load_talk_mask
 
@@ -81,8 +84,8 @@ def row_for(path: Path) -> np.ndarray:
     drawn = [video.frame_at(i / 30).copy() for i in range(video.n_frames)]
     index = int(np.argmax([video.view.lip_gap_px(pose) for pose in poses]))  # the widest open mouth
     versions = [("drawn", drawn[index])]
-    for name, opencv in (("swscale", False), ("OpenCV", True)):
-        frame = _encoded(drawn, opencv)[index]
+    for name, before in (("before", True), ("now", False)):
+        frame = _encoded(drawn, before)[index]
         versions.append((f"{name} {_psnr(frame.astype(float), drawn[index].astype(float)):.1f} dB", frame))
     groups = load_talk_mask().groups
     out_vertices = video.view.renderer.to_output(poses[index])

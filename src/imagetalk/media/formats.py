@@ -62,11 +62,15 @@ class Format:
     warning: str = ""
 
 
-#: crf 18 at ``veryfast``: measured against ``ultrafast`` (the floor) on 300 drawn 512 px frames, ultrafast takes a
-#: quarter less CPU but makes files 5.5 times the size; ``superfast`` 3.4 times, for a tenth less. The drawing
-#: takes a core of its own (and the voice one while it speaks), so x264 gets the others: with one thread on
-#: two cores it spent a tenth less CPU a frame than with its own choice of three (docs/performance.md).
-_X264 = {"crf": "18", "preset": "veryfast", "threads": str(max(1, (os.cpu_count() or 2) - 1))}
+#: crf 18 at ``veryfast``, searching less: a diamond motion search, one subpixel pass, no sub-blocks. On 300
+#: drawn 512 px frames of a head that fills the frame that takes 40 % less of x264's CPU (1.2-1.3 against
+#: 2.1-2.2 ms a frame) for files 1.19 times the size at the same luma PSNR (1.14 on a small face), where
+#: ``superfast`` takes as little for 1.23-1.50 times and ``ultrafast`` (the floor) 0.7 ms for 4.5-7 times.
+#: The encoder's thread is the longest chain of the work once the frames are drawn on two threads, so this is
+#: what it saves. x264 gets the cores the drawing leaves: with one thread on two cores it spent a tenth less
+#: CPU a frame than with its own choice of three (docs/performance.md).
+_X264 = {"crf": "18", "preset": "veryfast", "x264-params": "me=dia:subme=1:partitions=none",
+         "threads": str(max(1, (os.cpu_count() or 2) - 1))}
 
 #: Every format that can be written, by the end of the output's name.
 FORMATS: dict[str, Format] = {f.suffix: f for f in (
