@@ -246,7 +246,7 @@ def pose_at(poser: Poser, timeline: Timeline, time_s: float) -> np.ndarray:
     # A face that touches the picture's edge (a chin on the bottom row) must not be pulled past it: what lies
     # beyond the edge is unknown, and sampling it smears the edge row into streaks.
     width, height = poser.face.mask.image_size_px
-    vertices[poser.moving] = np.clip(vertices[poser.moving], 0.0, [width - 1.0, height - 1.0])
+    vertices[poser.moving] = np.minimum(np.maximum(vertices[poser.moving], 0.0), (width - 1.0, height - 1.0))
     return vertices
 
 

@@ -205,7 +205,8 @@ def perturb(vertices: np.ndarray, moving: np.ndarray, centre_px: np.ndarray, rad
     relative = (vertices[moving] - centre_px) / radius_px
     for axis in range(2):
         angle = phase[axis][None, :] + 2 * math.pi * freq[axis] * time_s + relative @ wave[axis].T
-        moved[moving, axis] += jitter_px * np.sin(angle).mean(axis=1)
+        # The mean over the three waves as np.mean computes it (sum, then divide), without its Python wrapper.
+        moved[moving, axis] += jitter_px * (np.sin(angle).sum(axis=1) / angle.shape[1])
     return moved
 
 

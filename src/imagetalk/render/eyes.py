@@ -72,8 +72,9 @@ def iris_offset_px(radius_px: float, x_deg: float, y_deg: float) -> tuple[float,
     [7.05, 2.15]
     """
     max_x, max_y = GAZE_MAX_DEG
-    x = np.radians(np.clip(x_deg, -max_x, max_x))
-    y = np.radians(np.clip(y_deg, -max_y, max_y))
+    # Plain min and max: np.clip costs several times as much on one number, and this runs twice a frame.
+    x = np.radians(min(max(x_deg, -max_x), max_x))
+    y = np.radians(min(max(y_deg, -max_y), max_y))
     return float(IRIS_TRAVEL * 2.0 * radius_px * np.sin(x)), float(-IRIS_TRAVEL * 2.0 * radius_px * np.sin(y))
 
 
@@ -105,6 +106,7 @@ class Eye:
                  brow_lower: Sequence[int], scale: np.ndarray, neutral_out: np.ndarray,
                  iris: tuple[tuple[float, float], float] | None = None) -> None:
         self._scale = scale
+        self._mean_scale = float(np.mean(scale))
         self._upper = upper = np.asarray(upper, np.int64)
         self._lower = lower = np.asarray(lower, np.int64)
         pts = neutral[upper]
@@ -248,8 +250,8 @@ class Eye:
         gx, gy = iris_offset_px(self.radius_px, *gaze_deg) if self.radius_px > 0.0 else (0.0, 0.0)
         box = _paint_frame(frame, v, vo, self._upper, self._lower, self._rest_up, self._rest_up_out, float(gx),
                            float(gy), self._scale, self._top, self._bot, self._anchor,
-                           (1.0 + _LOWER_COVER) * self._sag, self._width * float(self._scale.mean()),
-                           self._margin * float(self._scale.mean()), self._lash,
+                           (1.0 + _LOWER_COVER) * self._sag, self._width * self._mean_scale,
+                           self._margin * self._mean_scale, self._lash,
                            self._crop, self._bare, self._origin[0], self._origin[1], self._iris, self._alpha,
                            self._iris_corner[0], self._iris_corner[1], self._axis[0], self._axis[1],
                            self._lid_blur, _PAINTED_LID, self._iris_centre[0],

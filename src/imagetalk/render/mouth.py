@@ -251,7 +251,8 @@ def _mean_gap(vertices: np.ndarray, upper: np.ndarray, lower: np.ndarray) -> flo
     """Mean distance between the middle three upper/lower inner lip vertex pairs, in px."""
     mid = len(upper) // 2
     sel = slice(max(mid - 1, 1), min(mid + 2, len(upper) - 1))
-    return float(np.mean(vertices[lower[sel], 1] - vertices[upper[sel], 1]))
+    gaps = vertices[lower[sel], 1] - vertices[upper[sel], 1]
+    return float(gaps.sum() / len(gaps))  # np.mean's own arithmetic, without its Python wrapper (a frame's cost)
 
 
 # --------------------------------------------------------------------------- the mouth of one face
@@ -429,7 +430,9 @@ class MouthInterior:
         if x1 <= x0 or y1 <= y0:
             return opening
         xs = np.arange(x0, x1, dtype=np.float64)
-        shift = (vo[self._skull] - self._neutral_out[self._skull]).mean(axis=0) if self._skull.size else np.zeros(2)
+        # The mean, as np.mean computes it (sum, then divide), without its Python wrapper.
+        shift = (vo[self._skull] - self._neutral_out[self._skull]).sum(axis=0) / self._skull.size if self._skull.size \
+            else np.zeros(2)
         incisal = np.interp(xs - shift[0], *self._stomion) + shift[1]
         cols = self._columns(xs, up, lo, tongue_forward, incisal)
         carried = self._nothing_carried
@@ -451,31 +454,33 @@ class MouthInterior:
         ux, _ = _run(up)
         left, right = ux[0], ux[-1]
         half = max(0.5 * (right - left), 1e-3)
-        u = np.clip((xs - 0.5 * (left + right)) / half, -1.0, 1.0)
+        # np.minimum(np.maximum()) is np.clip's arithmetic without its Python wrapper, which cost more than the
+        # clipping on these few columns (seven times a frame).
+        u = np.minimum(np.maximum((xs - 0.5 * (left + right)) / half, -1.0), 1.0)
         arch = np.sqrt(1.0 - u**2)
         height = np.maximum(bot3[:, 1] - top3[:, 1], 0.0)
         width = 2.0 * half
         # How far the lips part, over the mouth's width, in the middle: what decides how much shows.
         gap = float(height.max(initial=0.0)) / width
         # Toward the corners the teeth turn away into the cheeks' shadow: they fade out before the corners.
-        fade = np.clip((0.95 - np.abs(u)) / 0.35, 0.0, 1.0)
+        fade = np.minimum(np.maximum((0.95 - np.abs(u)) / 0.35, 0.0), 1.0)
         # The upper teeth: from the upper lip down to their biting edge, fixed to the head a little below
         # where the lips met at rest; a raised upper lip shows more of them, a dropped jaw none the more.
         edge = incisal + _INCISAL_BELOW * self._teeth_width * np.sqrt(arch)
-        hu = np.clip(edge - top3[:, 1], 0.0, 0.6 * height) * (fade > 0)
+        hu = np.minimum(np.maximum(edge - top3[:, 1], 0.0), 0.6 * height) * (fade > 0)
         # The lower teeth: only the middle ones, mostly behind the lower lip, fading into shadow.
-        fade_lower = np.clip((0.6 - np.abs(u)) / 0.25, 0.0, 1.0)
+        fade_lower = np.minimum(np.maximum((0.6 - np.abs(u)) / 0.25, 0.0), 1.0)
         hl = np.minimum(width * 0.045 * arch, 0.2 * height) * (fade_lower > 0)
         # The tongue lies low in an open mouth (a hump behind the lower teeth) and fills the mouth up to
         # the upper teeth when its tip comes forward; it narrows toward the corners.
-        forward = float(np.clip(tongue_forward, 0.0, 1.0))
+        forward = float(min(max(tongue_forward, 0.0), 1.0))
         ht = height * (0.38 + 0.36 * forward) * arch ** (0.5 + forward)
         return MouthColumns(top3=top3, bot3=bot3, u=u, upper_teeth=hu, lower_teeth=hl, tongue=ht,
                             upper_lit=_gaps(u, _UPPER_GAPS, _UPPER_GAP_WIDTH) * fade**0.5,
                             lower_lit=_gaps(u, _LOWER_GAPS, _LOWER_GAP_WIDTH) * fade_lower**0.5,
-                            upper_shown=float(np.clip(gap / _UPPER_TEETH_FULL, 0.0, 1.0)),
-                            lower_shown=float(np.clip((gap - _LOWER_TEETH_FROM)
-                                                      / (_LOWER_TEETH_FULL - _LOWER_TEETH_FROM), 0.0, 1.0)),
+                            upper_shown=float(min(max(gap / _UPPER_TEETH_FULL, 0.0), 1.0)),
+                            lower_shown=float(min(max((gap - _LOWER_TEETH_FROM)
+                                                      / (_LOWER_TEETH_FULL - _LOWER_TEETH_FROM), 0.0), 1.0)),
                             tongue_forward=forward, soft=self._soft)
 
     def _carried(self, xs: np.ndarray, up: np.ndarray, lo: np.ndarray) -> CarriedInterior:
