@@ -44,7 +44,7 @@ class FolderSink:
     def __exit__(self, *_exc: object) -> None:
         pass
 
-    def prepare(self, rgb: np.ndarray) -> np.ndarray:
+    def prepare(self, index: int, rgb: np.ndarray) -> np.ndarray:
         """The frame as :meth:`add` takes it: unchanged (PNG encodes it on the encoder's thread)."""
         return rgb
 

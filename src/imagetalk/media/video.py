@@ -168,9 +168,9 @@ def _encode(sink, frames: Iterable[np.ndarray], n_frames: int | None, progress: 
                 if written == 0:
                     # Big frames wait in fewer numbers: keep the queue near _QUEUE_BYTES whatever the size.
                     queue.maxsize = max(2, min(_QUEUE_FRAMES, _QUEUE_BYTES // max(rgb.nbytes, 1)))
-                # Converted here, not on the encoder's thread: the encoder is the longest chain of the work
-                # once the frames are drawn on several threads, and this thread mostly waits for them.
-                prepared = sink.prepare(rgb)
+                # Converted (and the sound encoded) here, not on the encoder's thread: the encoder is the longest
+                # chain of the work once the frames are drawn on several threads, and this thread mostly waits.
+                prepared = sink.prepare(written, rgb)
                 while not failure:
                     try:
                         queue.put(prepared, timeout=0.2)
@@ -195,14 +195,15 @@ def _encode(sink, frames: Iterable[np.ndarray], n_frames: int | None, progress: 
 
 
 class _Sound:
-    """The sound stream (AAC, Opus ...), encoded and muxed a little at a time, in step with the video.
+    """The sound stream (AAC, Opus ...), encoded a little at a time, in step with the video, and muxed with it.
 
     Exactly ``total`` samples are encoded: the track, cut or padded with
     silence to the video's length (``total`` is set at :meth:`finish` when
     the track is still growing, so until then only samples already in it are
     read), in chunks of 1024 samples from sample 0, so
     the packets are the same however the work is spread over time. Muxing them
-    as the video goes keeps the file interleaved and no packet list in memory;
+    as the video goes (the caller muxes what :meth:`encode_until` returns, after
+    the frame it goes with) keeps the file interleaved and no packet list in memory;
     reading the track in order and releasing what has been read keeps a track
     mapped from a file (:class:`~imagetalk.files.SampleSpool`) from becoming
     resident as a whole.
@@ -213,15 +214,18 @@ class _Sound:
     def __init__(self, container, codec: str, samples: Track, sample_rate: int, file_rate: int | None) -> None:
         # PyAV converts to the encoder's sample format, rate and frame size (one resampler per stream).
         self._stream = container.add_stream(codec, rate=file_rate or sample_rate, layout="mono")
-        self._container = container
+        # Opened now, on this thread: it is encoded on the thread that hands over the frames, while the
+        # encoder's thread writes the header (which would open any stream not yet open) and muxes.
+        self._stream.codec_context.open()
         self._samples = samples
         self.total: int | None = None
         self.sample_rate = sample_rate
         self._next = 0  # first sample not yet encoded
         self._released = 0
 
-    def encode_until(self, stop: int) -> None:
-        """Encode and mux every whole chunk of samples before ``stop`` (everything left at ``total``)."""
+    def encode_until(self, stop: int) -> list[av.Packet]:
+        """Encode every whole chunk of samples before ``stop`` (everything left at ``total``): the packets."""
+        packets: list[av.Packet] = []
         total = self.total
         if total is not None:
             stop = min(stop, total)
@@ -237,18 +241,19 @@ class _Sound:
             frame.sample_rate = self.sample_rate
             frame.pts = start
             frame.time_base = Fraction(1, self.sample_rate)
-            self._container.mux(self._stream.encode(frame))
+            packets += self._stream.encode(frame)
             self._next = start + size
             if self._next - self._released >= self._RELEASE:
                 release_pages(self._samples, self._next)
                 self._released = self._next
+        return packets
 
-    def finish(self, total: int) -> None:
-        """Encode what is left of ``total`` samples and flush the encoder."""
+    def finish(self, total: int) -> list[av.Packet]:
+        """Encode what is left of ``total`` samples and flush the encoder: the packets."""
         self.total = total
-        self.encode_until(total)
-        self._container.mux(self._stream.encode(None))
+        packets = self.encode_until(total) + list(self._stream.encode(None))
         release_pages(self._samples, len(self._samples))
+        return packets
 
 
 def _finish(queue: Queue, encoder: threading.Thread) -> None:
@@ -339,12 +344,16 @@ class _ContainerSink:
         if self._format.pix_fmt == "pal8":
             self._palette = _Palette(first.to_ndarray(format="rgb24"), self._out_fps)
 
-    def prepare(self, rgb: np.ndarray) -> av.VideoFrame:
-        """``rgb`` as the encoder takes it (:func:`_video_frame`), on the caller's thread, for :meth:`add`."""
-        return _video_frame(rgb, self._format.pix_fmt)
+    def prepare(self, index: int, rgb: np.ndarray) -> tuple[av.VideoFrame, list[av.Packet]]:
+        """Frame ``index`` (0-based, at the video's rate) as the encoder takes it (:func:`_video_frame`), and the
+        sound up to its end encoded: on the caller's thread, for :meth:`add` on the encoder's."""
+        sound = [] if self._sound is None else self._sound.encode_until((index + 1) * self._sound.sample_rate
+                                                                        // self._fps)
+        return _video_frame(rgb, self._format.pix_fmt), sound
 
-    def add(self, index: int, frame: av.VideoFrame) -> None:
-        """Encode frame ``index`` (0-based, at the video's rate; from :meth:`prepare`) and the sound up to its end."""
+    def add(self, index: int, prepared: tuple[av.VideoFrame, list[av.Packet]]) -> None:
+        """Encode frame ``index`` (0-based, at the video's rate; from :meth:`prepare`), then mux its sound."""
+        frame, sound = prepared
         if self._video is None:
             self._open(frame)
         # The frames kept at a lower rate: the one showing at each output frame's start (so of n frames,
@@ -355,9 +364,9 @@ class _ContainerSink:
             for out in self._palette.apply(frame) if self._palette else (frame,):
                 self._container.mux(self._video.encode(out))
             self._written += 1
-        if self._sound is not None:
-            # The sound up to the end of this frame (muxed only once both streams exist: the header lists both).
-            self._sound.encode_until((index + 1) * self._sound.sample_rate // self._fps)
+        # The sound up to the end of this frame (muxed only once both streams exist: the header lists both).
+        for packet in sound:
+            self._container.mux(packet)
 
     def finish(self, complete: bool) -> None:
         """Flush the encoders; after an interruption skip the rest of the sound (the file is thrown away)."""
@@ -366,7 +375,8 @@ class _ContainerSink:
                 self._container.mux(self._video.encode(out))
             self._container.mux(self._video.encode(None))
         if complete and self._sound is not None:
-            self._sound.finish(round(self.frames * self._sound.sample_rate / self._fps))
+            for packet in self._sound.finish(round(self.frames * self._sound.sample_rate / self._fps)):
+                self._container.mux(packet)
 
 
 class _Palette:
