@@ -3,6 +3,7 @@ an error raised in its frame's place; no thread left behind."""
 
 from __future__ import annotations
 
+import itertools
 import threading
 
 import numpy as np
@@ -34,7 +35,7 @@ def test_frames_drawn_at_once_are_the_frames_drawn_one_by_one(video, threads):
                  if not np.array_equal(a, b)]
     assert not different, f"frames {different[:5]} differ"
     # The frames move (a test of order needs frames that differ from each other).
-    assert sum(not np.array_equal(a, b) for a, b in zip(at_once, at_once[1:])) > len(at_once) // 2
+    assert sum(not np.array_equal(a, b) for a, b in itertools.pairwise(at_once)) > len(at_once) // 2
     assert not _drawing_threads_alive()
 
 

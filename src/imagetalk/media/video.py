@@ -224,7 +224,12 @@ class _Sound:
         self._released = 0
 
     def encode_until(self, stop: int) -> list[av.Packet]:
-        """Encode every whole chunk of samples before ``stop`` (everything left at ``total``): the packets."""
+        """Encode every whole chunk of samples before ``stop`` (everything left at ``total``): the packets.
+
+        A track still growing may not yet hold the sound of a frame drawn right at the end of the speech made
+        so far (the frame's end is rounded up): its last chunks are then encoded with a later frame, or at
+        :meth:`finish`, when the track is whole. The packets are the same either way.
+        """
         packets: list[av.Packet] = []
         total = self.total
         if total is not None:
@@ -235,7 +240,7 @@ class _Sound:
             chunk = self._samples[start:start + size]
             if len(chunk) < size:
                 if total is None:
-                    raise RuntimeError(f"the sound up to sample {start + size} was not made before its frame")
+                    break  # not made yet (see above)
                 chunk = np.concatenate([chunk, np.zeros(size - len(chunk), np.float32)])
             frame = av.AudioFrame.from_ndarray(np.ascontiguousarray(chunk)[None, :], format="flt", layout="mono")
             frame.sample_rate = self.sample_rate
