@@ -4,6 +4,7 @@ an error raised in its frame's place; no thread left behind."""
 from __future__ import annotations
 
 import itertools
+import os
 import threading
 
 import numpy as np
@@ -72,5 +73,12 @@ def test_one_thread_starts_none(video):
     frames.close()
 
 
-def test_the_default_is_the_cores_this_process_may_use_at_most_four():
-    assert 1 <= drawing_threads() <= MOST_DRAWING_THREADS
+def test_the_default_is_the_cores_this_process_may_use_at_most_four(monkeypatch):
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    cores = len(os.sched_getaffinity(0))
+    assert drawing_threads() == max(1, min(MOST_DRAWING_THREADS, cores))
+    # A batch worker, given one core, draws on one thread; a limit that is no number is ignored.
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    assert drawing_threads() == 1
+    monkeypatch.setenv("OMP_NUM_THREADS", "many")
+    assert drawing_threads() == max(1, min(MOST_DRAWING_THREADS, cores))

@@ -36,8 +36,15 @@ _AHEAD = 2
 
 def drawing_threads() -> int:
     """How many frames :func:`draw_frames` draws at once by default: the cores this process may use, at most
-    :data:`MOST_DRAWING_THREADS`."""
+    :data:`MOST_DRAWING_THREADS`, and at most ``OMP_NUM_THREADS`` where that is set.
+
+    A batch worker is given one core (``imagetalk batch`` sets ``OMP_NUM_THREADS=1`` in its workers, and Ray
+    sets it in its actors): its jobs then draw on one thread, and the workers do not fight over the cores.
+    """
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    limit = os.environ.get("OMP_NUM_THREADS", "")
+    if limit.strip().isdigit() and int(limit) > 0:
+        cores = min(cores, int(limit))
     return max(1, min(MOST_DRAWING_THREADS, cores))
 
 
