@@ -63,8 +63,8 @@ class Format:
 
 
 #: crf 18 at ``veryfast``, searching less: a diamond motion search, one subpixel pass, no sub-blocks. On 300
-#: drawn 512 px frames of a head that fills the frame that takes 40 % less of x264's CPU (1.2-1.3 against
-#: 2.1-2.2 ms a frame) for files 1.19 times the size at the same luma PSNR (1.14 on a small face), where
+#: drawn 512 px frames of a head that fills the frame that takes 40-55 % less of x264's CPU (1.2-1.3 against
+#: 2.2-2.9 ms a frame) for files 1.19 times the size at the same luma PSNR (1.14 on a small face), where
 #: ``superfast`` takes as little for 1.23-1.50 times and ``ultrafast`` (the floor) 0.7 ms for 4.5-7 times.
 #: The encoder's thread is the longest chain of the work once the frames are drawn on two threads, so this is
 #: what it saves. x264 gets the cores the drawing leaves: with one thread on two cores it spent a tenth less
