@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import bisect
 import itertools
-import weakref
+import operator
 
 import numpy as np
 
@@ -62,28 +62,26 @@ def tongue_at(timeline: Timeline, time_s: float) -> float:
     return best
 
 
-#: Each timeline's tongue spans, made on its first frame (a timeline is frozen): its id to a weak
-#: reference to it and the spans. Every frame searched all the syllables before, which grew with the text.
-_SPANS_OF: dict[int, tuple[weakref.ref, tuple]] = {}
-
-
 def _all_tongue_spans(timeline: Timeline) -> tuple[list[float], list[tuple[float, float, float]], list[float]]:
     """Every (rise, peak, fall) of the timeline's syllables sorted by rise, the rises, and the latest fall of
-    each span and all before it (so a search back from now may stop where that is past)."""
-    key = id(timeline)
-    known = _SPANS_OF.get(key)
-    if known is not None and known[0]() is timeline:
-        return known[1]
-    spans = sorted(span for syllable in timeline.syllables
-                   for span in _tongue_spans(syllable.spoken, syllable.start_s, syllable.end_s))
-    latest_fall = list(itertools.accumulate((fall for _rise, _peak, fall in spans), max))
-    made = ([rise for rise, _peak, _fall in spans], spans, latest_fall)
-    _SPANS_OF[key] = (weakref.ref(timeline, lambda _gone, key=key: _SPANS_OF.pop(key, None)), made)
+    each span and all before it (so a search back from now may stop where that is past).
+
+    Made on the timeline's first frame and kept with it (a timeline is frozen; kept in its ``__dict__`` as
+    ``functools.cached_property`` keeps a value): every frame had searched all the syllables, which grew
+    with the text.
+    """
+    made = timeline.__dict__.get("_tongue_spans")
+    if made is None:
+        spans = sorted(span for syllable in timeline.syllables
+                       for span in _tongue_spans(syllable.spoken, syllable.start_s, syllable.end_s))
+        latest_fall = list(itertools.accumulate((fall for _rise, _peak, fall in spans), max))
+        made = timeline.__dict__.setdefault("_tongue_spans",
+                                            ([rise for rise, _peak, _fall in spans], spans, latest_fall))
     return made
 
 
-def _key_time(key) -> float:
-    return key.time_s
+#: The sort key of the mouth keys, as ``animate.gaze`` bisects its gaze keys.
+_time = operator.attrgetter("time_s")
 
 
 def ease(fraction: float) -> float:
@@ -116,7 +114,7 @@ def mouth_weights(timeline: Timeline, time_s: float) -> dict[str, float]:
     keys = timeline.keys
     if not keys:
         return {"rest": 1.0}
-    after = bisect.bisect_right(keys, time_s, key=_key_time)  # a list of the keys' times cost O(keys) a frame
+    after = bisect.bisect_right(keys, time_s, key=_time)  # a list of the keys' times cost O(keys) a frame
     if after == 0:
         return {keys[0].shape: keys[0].weight}
     if after == len(keys):

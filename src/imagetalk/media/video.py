@@ -145,16 +145,17 @@ def _write(output: Output, frames: Iterable[np.ndarray], n_frames: int | None, f
 
 def _encode(sink, frames: Iterable[np.ndarray], n_frames: int | None, progress: bool,
             expected_frames: int | None = None) -> None:
-    """Render (the caller's iterator) on this thread while a second thread encodes (``sink.add``).
+    """Take the frames (the caller's iterator) on this thread while a second thread encodes them (``sink.add``).
 
-    A bounded queue keeps at most a few frames in memory, so a long job streams
+    This thread also readies each frame for the encoder and encodes its sound (``sink.prepare``). A bounded
+    queue keeps at most a few frames in memory, so a long job streams
     instead of piling up; the encoders (libx264, libvpx, zlib) release the GIL,
     so the two overlap. The sound is encoded alongside the frames (see
     :class:`_Sound`), so neither its packets nor, for a track mapped from a
     file, its samples pile up. With ``n_frames`` ``None`` the frames are as
     many as the iterator gives (:func:`write_stream`).
     """
-    queue: Queue[np.ndarray | None] = Queue(maxsize=_QUEUE_FRAMES)  # re-bounded by bytes at the first frame
+    queue: Queue[object | None] = Queue(maxsize=_QUEUE_FRAMES)  # re-bounded by bytes at the first frame
     failure: list[BaseException] = []
     exhausted = threading.Event()  # set once every frame is in the queue: the file may then be finished
     with sink:
